@@ -1,0 +1,1055 @@
+//! The scene file: every physical figure of the twin, with its unit, in one
+//! TOML document.
+//!
+//! A scene describes the world the twin builds (board, pieces, graveyard,
+//! arm with its servos, camera, lights, hand, physics step) and the hidden
+//! truths that calibration must discover (each servo's true units→angle map).
+//! Field names carry their unit (`_mm`, `_deg`, `_g`, `_s`, `_units`).
+//!
+//! A variant scene may start with `base = "marineblue.toml"`: the base file is
+//! loaded first (path relative to the variant), then the variant's tables are
+//! merged over it key by key. Arrays of tables (`[[arm.servos]]`) merge element
+//! by element, so a variant can change servo 2 by giving two entries and
+//! filling only what differs; any other array is replaced whole.
+//!
+//! Coordinates: the **board frame** has its origin at the outer corner of
+//! square a1 (the playing area, not the reference frame), x along the files
+//! a→h, y along the ranks 1→8, z up from the board's top face; millimetres.
+//!
+//! ```
+//! let scene = marineblue::scene::Scene::default_scene();
+//! assert_eq!(scene.board.square_mm, 30.0);
+//! assert!(scene.validate().is_empty());
+//! ```
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use shakmaty::{Color, Role};
+
+/// The default scene, compiled in so the binary works from any directory.
+pub const DEFAULT_SCENE_TOML: &str = include_str!("../scenes/marineblue.toml");
+
+/// Path of the default scene, relative to the repository root.
+pub const DEFAULT_SCENE_PATH: &str = "scenes/marineblue.toml";
+
+/// The whole scene.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    /// Path of a base scene this one overrides (resolved relative to this file).
+    /// Consumed while loading; always `None` in a loaded scene.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub base: Option<String>,
+    /// Human-readable name of the scene.
+    #[serde(default)]
+    pub name: String,
+    /// Default seed for every seeded randomisation (CLI `--seed` overrides).
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    pub board: Board,
+    pub pieces: Pieces,
+    pub graveyard: Graveyard,
+    pub arm: Arm,
+    pub camera: Camera,
+    pub lights: Lights,
+    pub hand: Hand,
+    pub physics: Physics,
+    #[serde(default)]
+    pub randomization: Randomization,
+}
+
+fn default_seed() -> u64 {
+    1
+}
+
+/// sRGB colour, 0..255 per channel.
+pub type Rgb = [u8; 3];
+
+/// Board, reference frame and table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Board {
+    /// Side of one square, mm. The paper: 30.
+    pub square_mm: f64,
+    /// Width of the dark reference frame around the 8×8 playing area, mm.
+    pub frame_width_mm: f64,
+    /// Board thickness, mm (the board's top face is z = 0, the table is at −thickness).
+    pub thickness_mm: f64,
+    /// Rotation of the board about its centre, degrees (counter-clockwise seen from above).
+    #[serde(default)]
+    pub rotation_deg: f64,
+    /// Shift of the board's centre from its nominal place, mm, board frame [x, y].
+    #[serde(default)]
+    pub shift_mm: [f64; 2],
+    pub light_square_rgb: Rgb,
+    pub dark_square_rgb: Rgb,
+    pub frame_rgb: Rgb,
+    pub table_rgb: Rgb,
+    /// Half-size of the table top around the board centre, mm [x, y].
+    pub table_half_size_mm: [f64; 2],
+    /// Coulomb friction coefficient of the board surface.
+    pub friction: f64,
+}
+
+/// Size and mass of one piece type.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PieceShape {
+    /// Height of the cylinder, mm.
+    pub height_mm: f64,
+    /// Diameter of the cylinder, mm.
+    pub diameter_mm: f64,
+    /// Mass, grams.
+    pub mass_g: f64,
+}
+
+/// The cylindrical wooden pieces.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Pieces {
+    pub light_rgb: Rgb,
+    pub dark_rgb: Rgb,
+    /// Coulomb friction coefficient (wood on lacquered board ≈ 0.4–0.6).
+    pub friction: f64,
+    /// Coefficient of restitution.
+    pub restitution: f64,
+    pub pawn: PieceShape,
+    pub knight: PieceShape,
+    pub bishop: PieceShape,
+    pub rook: PieceShape,
+    pub queen: PieceShape,
+    pub king: PieceShape,
+}
+
+impl Pieces {
+    /// The shape of a piece type.
+    pub fn shape(&self, role: Role) -> &PieceShape {
+        match role {
+            Role::Pawn => &self.pawn,
+            Role::Knight => &self.knight,
+            Role::Bishop => &self.bishop,
+            Role::Rook => &self.rook,
+            Role::Queen => &self.queen,
+            Role::King => &self.king,
+        }
+    }
+
+    /// The colour of a side's pieces.
+    pub fn rgb(&self, color: Color) -> Rgb {
+        match color {
+            Color::White => self.light_rgb,
+            Color::Black => self.dark_rgb,
+        }
+    }
+
+    /// The tallest piece, mm.
+    pub fn tallest_mm(&self) -> f64 {
+        Role::ALL
+            .iter()
+            .map(|r| self.shape(*r).height_mm)
+            .fold(0.0, f64::max)
+    }
+}
+
+/// A rectangular grid of graveyard slots.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SlotGrid {
+    /// Centre of the first slot, mm, board frame [x, y].
+    pub first_slot_mm: [f64; 2],
+    /// Step from one slot to the next in a column, mm [dx, dy].
+    pub row_step_mm: [f64; 2],
+    /// Step from one column to the next, mm [dx, dy].
+    pub column_step_mm: [f64; 2],
+    pub rows: u32,
+    pub columns: u32,
+}
+
+impl SlotGrid {
+    /// Slot centres in filling order (down the first column, then the next), mm.
+    pub fn slots_mm(&self) -> Vec<[f64; 2]> {
+        let mut out = Vec::with_capacity((self.rows * self.columns) as usize);
+        for c in 0..self.columns {
+            for r in 0..self.rows {
+                out.push([
+                    self.first_slot_mm[0]
+                        + r as f64 * self.row_step_mm[0]
+                        + c as f64 * self.column_step_mm[0],
+                    self.first_slot_mm[1]
+                        + r as f64 * self.row_step_mm[1]
+                        + c as f64 * self.column_step_mm[1],
+                ]);
+            }
+        }
+        out
+    }
+}
+
+/// Where captured pieces go, and the reserve queens for promotions.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Graveyard {
+    /// Slots for captured white pieces.
+    pub white: SlotGrid,
+    /// Slots for captured black pieces.
+    pub black: SlotGrid,
+    /// Where White's reserve queen stands at the start, mm, board frame.
+    pub white_reserve_queen_mm: [f64; 2],
+    /// Where Black's reserve queen stands at the start, mm, board frame.
+    pub black_reserve_queen_mm: [f64; 2],
+}
+
+impl Graveyard {
+    pub fn grid(&self, color: Color) -> &SlotGrid {
+        match color {
+            Color::White => &self.white,
+            Color::Black => &self.black,
+        }
+    }
+
+    pub fn reserve_queen_mm(&self, color: Color) -> [f64; 2] {
+        match color {
+            Color::White => self.white_reserve_queen_mm,
+            Color::Black => self.black_reserve_queen_mm,
+        }
+    }
+}
+
+/// The Robix RCS-6 arm.
+///
+/// Segments 1–3 turn about vertical axes in a plane `plane_height_mm` above the
+/// board; segment 4 tilts up by α on segment 3; the gripper hangs from the end
+/// of segment 4, perpendicular to it, `gripper_length_mm` (h) to the grasp
+/// point. The grasp point's reach along segment 3 is l3 + l4·cos α + h·sin α
+/// and its height is plane + l4·sin α − h·cos α (the paper's formula).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Arm {
+    /// Axis of servo 1, mm, board frame [x, y].
+    pub base_mm: [f64; 2],
+    /// Heading of the robot's x axis in the board frame, degrees (−90: the
+    /// robot looks from beyond rank 8 towards rank 1).
+    pub base_heading_deg: f64,
+    /// Height of the plane of segments 1–3 above the board, mm.
+    pub plane_height_mm: f64,
+    pub l1_mm: f64,
+    pub l2_mm: f64,
+    pub l3_mm: f64,
+    pub l4_mm: f64,
+    /// h: from the tilt axis (along the gripper) to the grasp point, mm.
+    pub gripper_length_mm: f64,
+    /// Width of the segments (visual and collision), mm.
+    pub segment_width_mm: f64,
+    pub rgb: Rgb,
+    pub gripper: Gripper,
+    /// Servos 1..5 in order: base, shoulder, wrist, tilt, gripper.
+    pub servos: Vec<Servo>,
+}
+
+/// The two-finger gripper with its hemispherical, self-centring cups.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Gripper {
+    /// Opening between the fingers' inner faces at gripper-servo angle 0°, mm.
+    pub opening_at_zero_deg_mm: f64,
+    /// Change of opening per degree of the gripper servo, mm/° (negative: closes).
+    pub opening_mm_per_deg: f64,
+    /// Finger length below the grasp point, mm.
+    pub finger_length_mm: f64,
+    /// Finger thickness, mm.
+    pub finger_thickness_mm: f64,
+    /// Finger width (across the closing direction), mm.
+    pub finger_width_mm: f64,
+    /// Inner radius of the hemispherical cups, mm.
+    pub cup_radius_mm: f64,
+    /// Largest offset of the piece axis from the gripper axis that the cups
+    /// still centre, mm. Physically: the cup's inner radius minus the piece's
+    /// radius at the grip plus the cup's lead-in; beyond it a finger lands on
+    /// the piece and pushes it instead of holding it.
+    pub capture_radius_mm: f64,
+    pub rgb: Rgb,
+}
+
+/// The hidden true map of one servo: joint angle (°) of position units u,
+/// `offset_deg + scale_deg_per_unit·u + cubic_deg·(u/1400)³`. The controller
+/// does not know it; calibration must fit it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrueMap {
+    pub offset_deg: f64,
+    pub scale_deg_per_unit: f64,
+    pub cubic_deg: f64,
+}
+
+impl TrueMap {
+    /// Joint angle in degrees at (fractional) position units.
+    pub fn angle_deg(&self, units: f64) -> f64 {
+        let n = units / 1400.0;
+        self.offset_deg + self.scale_deg_per_unit * units + self.cubic_deg * n * n * n
+    }
+}
+
+/// One Robix servo.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Servo {
+    /// Robix servo number (1-based).
+    pub id: u8,
+    pub name: String,
+    /// Controller limit `minpos`, units relative to p0pos. Default −1400.
+    #[serde(default = "default_min_units")]
+    pub min_units: i32,
+    /// Controller limit `maxpos`, units relative to p0pos. Default +1400.
+    #[serde(default = "default_max_units")]
+    pub max_units: i32,
+    /// Physical zero, absolute units (1 unit = 0.5 µs). Default 3000.
+    #[serde(default = "default_p0pos")]
+    pub p0pos: i32,
+    /// Hidden true map units → joint angle.
+    pub true_map: TrueMap,
+    /// Mechanical top speed, seconds per 60° (hobby servos ≈ 0.2).
+    pub max_speed_s_per_60deg: f64,
+    /// Mechanical acceleration limit, °/s².
+    pub accel_deg_s2: f64,
+    /// The servo's own dead band: it does not correct errors below this, units.
+    pub deadband_units: f64,
+    /// Gear backlash between motor and output shaft, degrees.
+    pub backlash_deg: f64,
+}
+
+fn default_min_units() -> i32 {
+    -1400
+}
+fn default_max_units() -> i32 {
+    1400
+}
+fn default_p0pos() -> i32 {
+    3000
+}
+
+/// The overhead camera (a Sony DFW-VL500 in the paper).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Camera {
+    /// Optical centre, mm, board frame [x, y, z].
+    pub position_mm: [f64; 3],
+    /// Point the optical axis goes through, mm, board frame.
+    pub look_at_mm: [f64; 3],
+    /// Direction in the board frame that appears "up" in the image.
+    pub up: [f64; 3],
+    /// Image size, pixels [width, height].
+    pub resolution: [u32; 2],
+    /// Vertical field of view, degrees.
+    pub vertical_fov_deg: f64,
+    /// Supersampling factor per axis (anti-aliasing), 1..4.
+    #[serde(default = "default_supersample")]
+    pub supersample: u32,
+}
+
+fn default_supersample() -> u32 {
+    2
+}
+
+/// Lights: one directional light plus ambient.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Lights {
+    /// Direction the light travels, board frame (need not be normalised).
+    pub direction: [f64; 3],
+    /// Directional intensity, 0..~2.
+    pub intensity: f64,
+    /// Ambient intensity, 0..~1.
+    pub ambient: f64,
+    /// Light colour, linear RGB multipliers.
+    #[serde(default = "default_light_rgb")]
+    pub color: [f64; 3],
+}
+
+fn default_light_rgb() -> [f64; 3] {
+    [1.0, 1.0, 1.0]
+}
+
+/// The simulated human's hand.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Hand {
+    /// Where the hand rests between moves, mm, board frame [x, y, z].
+    pub rest_mm: [f64; 3],
+    /// Travel speed, mm/s.
+    pub speed_mm_s: f64,
+    /// Height the hand lifts pieces to while carrying (bottom of piece), mm.
+    pub carry_clearance_mm: f64,
+    /// Standard deviation of where a set-down piece lands, mm (per axis).
+    pub scatter_mm: f64,
+    /// Hard cap on scatter, mm (a person aims at the square).
+    pub max_scatter_mm: f64,
+    /// Standard deviation of the piece's turn about its axis, degrees.
+    pub scatter_rotation_deg: f64,
+    /// Size of the hand's box, mm [x, y, z].
+    pub size_mm: [f64; 3],
+    pub rgb: Rgb,
+}
+
+/// Physics stepping.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Physics {
+    /// Fixed step, seconds.
+    pub step_s: f64,
+    /// Solver iterations per step.
+    pub solver_iterations: u32,
+    /// Gravity, m/s².
+    #[serde(default = "default_gravity")]
+    pub gravity_m_s2: f64,
+}
+
+fn default_gravity() -> f64 {
+    9.81
+}
+
+/// Seeded randomisation ranges. Zero disables a knob.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Randomization {
+    /// Light intensity is scaled by a factor in 1 ± this.
+    #[serde(default)]
+    pub light_intensity: f64,
+    /// Camera position jitter, mm (per axis, uniform ±).
+    #[serde(default)]
+    pub camera_jitter_mm: f64,
+    /// Camera orientation jitter, degrees (uniform ±).
+    #[serde(default)]
+    pub camera_jitter_deg: f64,
+    /// Sensor noise, standard deviation in 8-bit levels.
+    #[serde(default)]
+    pub noise_sigma: f64,
+    /// Exposure is scaled by a factor in 1 ± this.
+    #[serde(default)]
+    pub exposure: f64,
+    /// Per-channel white-balance gain in 1 ± this.
+    #[serde(default)]
+    pub white_balance: f64,
+    /// Radial lens distortion coefficient k1 (normalised image radius).
+    #[serde(default)]
+    pub lens_k1: f64,
+    /// Gaussian blur radius, pixels.
+    #[serde(default)]
+    pub blur_px: f64,
+}
+
+/// A scene file that failed to load or validate.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    #[error("{path}: cannot read: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: {message}")]
+    Parse { path: PathBuf, message: String },
+    #[error("{path}: {field}: {message}", field = .field.as_deref().unwrap_or("(document)"))]
+    Field {
+        path: PathBuf,
+        field: Option<String>,
+        message: String,
+    },
+    #[error("{path}: base scene chain is too deep or cyclic (at {base})")]
+    BaseCycle { path: PathBuf, base: PathBuf },
+    #[error("{path}: invalid scene:\n{}", .problems.iter().map(|p| format!("  {p}")).collect::<Vec<_>>().join("\n"))]
+    Invalid {
+        path: PathBuf,
+        problems: Vec<Problem>,
+    },
+}
+
+/// One reason a scene is physically impossible.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Problem {
+    /// Dotted field path, e.g. `arm.servos[2].max_speed_s_per_60deg`.
+    pub field: String,
+    pub message: String,
+}
+
+impl fmt::Display for Problem {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.field, self.message)
+    }
+}
+
+const MAX_BASE_DEPTH: usize = 8;
+
+impl Scene {
+    /// The built-in default scene (`scenes/marineblue.toml`).
+    ///
+    /// # Panics
+    /// Never in a released build: a test loads this exact text.
+    pub fn default_scene() -> Scene {
+        Scene::from_toml_str(DEFAULT_SCENE_TOML, Path::new(DEFAULT_SCENE_PATH))
+            .expect("the compiled-in default scene parses")
+    }
+
+    /// Loads a scene file (following `base`), without physical validation.
+    ///
+    /// # Errors
+    /// Unreadable file, TOML syntax, unknown or mistyped field (named with its
+    /// path), or a cyclic `base` chain.
+    pub fn load_unvalidated(path: &Path) -> Result<Scene, SceneError> {
+        let text = std::fs::read_to_string(path).map_err(|source| SceneError::Read {
+            path: path.to_owned(),
+            source,
+        })?;
+        Scene::from_toml_str(&text, path)
+    }
+
+    /// Loads and validates a scene file.
+    ///
+    /// # Errors
+    /// As [`Scene::load_unvalidated`], plus [`SceneError::Invalid`] listing
+    /// every physical impossibility.
+    pub fn load(path: &Path) -> Result<Scene, SceneError> {
+        let scene = Scene::load_unvalidated(path)?;
+        let problems = scene.validate();
+        if problems.is_empty() {
+            Ok(scene)
+        } else {
+            Err(SceneError::Invalid {
+                path: path.to_owned(),
+                problems,
+            })
+        }
+    }
+
+    /// Parses scene text; `path` names the file in errors and resolves `base`.
+    pub fn from_toml_str(text: &str, path: &Path) -> Result<Scene, SceneError> {
+        let value: toml::Table = toml::from_str(text).map_err(|e| SceneError::Parse {
+            path: path.to_owned(),
+            message: e.to_string(),
+        })?;
+        let merged = if value.contains_key("base") {
+            resolve_base(value, path, 0)?
+        } else {
+            // No base: deserialize from the text so errors carry line and column.
+            let de = toml::Deserializer::parse(text).map_err(|e| SceneError::Parse {
+                path: path.to_owned(),
+                message: e.to_string(),
+            })?;
+            return serde_path_to_error::deserialize::<_, Scene>(de).map_err(|e| {
+                let field = path_string(e.path());
+                SceneError::Field {
+                    path: path.to_owned(),
+                    field,
+                    message: e.into_inner().to_string().trim().to_string(),
+                }
+            });
+        };
+        let mut scene: Scene = serde_path_to_error::deserialize(toml::Value::Table(merged))
+            .map_err(|e| {
+                let field = path_string(e.path());
+                let mut message = e.into_inner().message().to_string();
+                if let Some(line) = field.as_deref().and_then(|f| find_key_line(text, f)) {
+                    message = format!("{message} (line {line})");
+                }
+                SceneError::Field {
+                    path: path.to_owned(),
+                    field,
+                    message,
+                }
+            })?;
+        scene.base = None;
+        Ok(scene)
+    }
+
+    /// Every physical impossibility of this scene, as field + reason.
+    pub fn validate(&self) -> Vec<Problem> {
+        let mut v = Validator::default();
+        let b = &self.board;
+        v.positive("board.square_mm", b.square_mm);
+        v.non_negative("board.frame_width_mm", b.frame_width_mm);
+        v.positive("board.thickness_mm", b.thickness_mm);
+        v.range("board.rotation_deg", b.rotation_deg, -45.0, 45.0);
+        v.range("board.friction", b.friction, 0.0, 2.0);
+        let board_half = 4.0 * b.square_mm + b.frame_width_mm;
+        if b.table_half_size_mm.iter().any(|h| *h < board_half) {
+            v.fail(
+                "board.table_half_size_mm",
+                format!("the table must extend past the board (half size ≥ {board_half} mm)"),
+            );
+        }
+
+        let p = &self.pieces;
+        v.range("pieces.friction", p.friction, 0.0, 2.0);
+        v.range("pieces.restitution", p.restitution, 0.0, 1.0);
+        for role in Role::ALL {
+            let name = role_name(role);
+            let s = p.shape(role);
+            v.positive(&format!("pieces.{name}.height_mm"), s.height_mm);
+            v.positive(&format!("pieces.{name}.diameter_mm"), s.diameter_mm);
+            v.positive(&format!("pieces.{name}.mass_g"), s.mass_g);
+            if s.diameter_mm >= b.square_mm {
+                v.fail(
+                    &format!("pieces.{name}.diameter_mm"),
+                    format!(
+                        "a {} mm piece does not fit a {} mm square",
+                        s.diameter_mm, b.square_mm
+                    ),
+                );
+            }
+            if s.height_mm > 0.0 && s.diameter_mm > 0.0 && s.height_mm / s.diameter_mm > 6.0 {
+                v.fail(
+                    &format!("pieces.{name}.height_mm"),
+                    "taller than 6 diameters: it would not stand".into(),
+                );
+            }
+        }
+
+        self.validate_graveyard(&mut v);
+        self.validate_arm(&mut v);
+        self.validate_camera(&mut v);
+
+        let l = &self.lights;
+        v.non_negative("lights.intensity", l.intensity);
+        v.non_negative("lights.ambient", l.ambient);
+        if l.direction.iter().all(|c| *c == 0.0) {
+            v.fail("lights.direction", "must not be the zero vector".into());
+        }
+        if l.intensity + l.ambient <= 0.0 {
+            v.fail("lights", "no light at all: the camera would see black".into());
+        }
+
+        let h = &self.hand;
+        v.positive("hand.speed_mm_s", h.speed_mm_s);
+        v.non_negative("hand.scatter_mm", h.scatter_mm);
+        v.non_negative("hand.max_scatter_mm", h.max_scatter_mm);
+        v.non_negative("hand.scatter_rotation_deg", h.scatter_rotation_deg);
+        v.positive("hand.carry_clearance_mm", h.carry_clearance_mm);
+        for (i, s) in h.size_mm.iter().enumerate() {
+            v.positive(&format!("hand.size_mm[{i}]"), *s);
+        }
+        let max_scatter = (b.square_mm - p.king.diameter_mm.max(p.queen.diameter_mm)) / 2.0;
+        if h.max_scatter_mm > max_scatter {
+            v.fail(
+                "hand.max_scatter_mm",
+                format!("scatter over {max_scatter:.1} mm would put a piece on a square line"),
+            );
+        }
+
+        let ph = &self.physics;
+        v.range("physics.step_s", ph.step_s, 1e-4, 0.02);
+        if ph.solver_iterations == 0 || ph.solver_iterations > 64 {
+            v.fail("physics.solver_iterations", "must be 1..64".into());
+        }
+        v.range("physics.gravity_m_s2", ph.gravity_m_s2, 0.0, 100.0);
+
+        let r = &self.randomization;
+        v.range("randomization.light_intensity", r.light_intensity, 0.0, 0.9);
+        v.range("randomization.camera_jitter_mm", r.camera_jitter_mm, 0.0, 50.0);
+        v.range("randomization.camera_jitter_deg", r.camera_jitter_deg, 0.0, 5.0);
+        v.range("randomization.noise_sigma", r.noise_sigma, 0.0, 64.0);
+        v.range("randomization.exposure", r.exposure, 0.0, 0.9);
+        v.range("randomization.white_balance", r.white_balance, 0.0, 0.5);
+        v.range("randomization.lens_k1", r.lens_k1, -0.5, 0.5);
+        v.range("randomization.blur_px", r.blur_px, 0.0, 5.0);
+        v.problems
+    }
+
+    fn validate_graveyard(&self, v: &mut Validator) {
+        let board_lo = -self.board.frame_width_mm;
+        let board_hi = 8.0 * self.board.square_mm + self.board.frame_width_mm;
+        let widest = Role::ALL
+            .iter()
+            .map(|r| self.pieces.shape(*r).diameter_mm)
+            .fold(0.0, f64::max);
+        let mut all: Vec<(String, [f64; 2])> = Vec::new();
+        for (name, color) in [("white", Color::White), ("black", Color::Black)] {
+            let g = self.graveyard.grid(color);
+            if g.rows * g.columns < 15 {
+                v.fail(
+                    &format!("graveyard.{name}"),
+                    format!(
+                        "{} slots cannot hold the 15 pieces a side can lose",
+                        g.rows * g.columns
+                    ),
+                );
+            }
+            for (i, s) in g.slots_mm().into_iter().enumerate() {
+                all.push((format!("graveyard.{name} slot {i}"), s));
+            }
+            all.push((
+                format!("graveyard.{name}_reserve_queen_mm"),
+                self.graveyard.reserve_queen_mm(color),
+            ));
+        }
+        for (field, p) in &all {
+            let r = widest / 2.0;
+            let overlaps_board = p[0] + r > board_lo
+                && p[0] - r < board_hi
+                && p[1] + r > board_lo
+                && p[1] - r < board_hi;
+            if overlaps_board {
+                v.fail(field, format!("at {p:?} mm it overlaps the board"));
+            }
+        }
+        for i in 0..all.len() {
+            for j in i + 1..all.len() {
+                let d = ((all[i].1[0] - all[j].1[0]).powi(2) + (all[i].1[1] - all[j].1[1]).powi(2))
+                    .sqrt();
+                if d < widest + 2.0 {
+                    v.fail(
+                        &all[i].0,
+                        format!(
+                            "only {d:.1} mm from {}: pieces {widest} mm wide would overlap",
+                            all[j].0
+                        ),
+                    );
+                }
+            }
+        }
+    }
+
+    fn validate_arm(&self, v: &mut Validator) {
+        let a = &self.arm;
+        v.positive("arm.plane_height_mm", a.plane_height_mm);
+        v.positive("arm.l1_mm", a.l1_mm);
+        v.positive("arm.l2_mm", a.l2_mm);
+        v.positive("arm.l3_mm", a.l3_mm);
+        v.positive("arm.l4_mm", a.l4_mm);
+        v.positive("arm.gripper_length_mm", a.gripper_length_mm);
+        v.positive("arm.segment_width_mm", a.segment_width_mm);
+        if a.plane_height_mm <= self.pieces.tallest_mm() {
+            v.fail(
+                "arm.plane_height_mm",
+                format!(
+                    "segments at {} mm would sweep through the {} mm tallest piece",
+                    a.plane_height_mm,
+                    self.pieces.tallest_mm()
+                ),
+            );
+        }
+        let g = &a.gripper;
+        v.positive("arm.gripper.finger_length_mm", g.finger_length_mm);
+        v.positive("arm.gripper.finger_thickness_mm", g.finger_thickness_mm);
+        v.positive("arm.gripper.finger_width_mm", g.finger_width_mm);
+        v.positive("arm.gripper.cup_radius_mm", g.cup_radius_mm);
+        v.positive("arm.gripper.capture_radius_mm", g.capture_radius_mm);
+        if g.capture_radius_mm > g.cup_radius_mm {
+            v.fail(
+                "arm.gripper.capture_radius_mm",
+                "cannot exceed the cup radius: the cups centre only what they enclose".into(),
+            );
+        }
+        if a.servos.len() != 5 {
+            v.fail(
+                "arm.servos",
+                format!(
+                    "expected 5 servos (base, shoulder, wrist, tilt, gripper), found {}",
+                    a.servos.len()
+                ),
+            );
+        }
+        for (i, s) in a.servos.iter().enumerate() {
+            let f = |name: &str| format!("arm.servos[{i}].{name}");
+            if s.id as usize != i + 1 {
+                v.fail(&f("id"), format!("servo {} must have id {}", i + 1, i + 1));
+            }
+            if s.min_units >= s.max_units {
+                v.fail(&f("min_units"), "must be below max_units".into());
+            }
+            let lo = s.p0pos + s.min_units;
+            let hi = s.p0pos + s.max_units;
+            if lo < 800 || hi > 5400 {
+                v.fail(
+                    &f("min_units"),
+                    format!(
+                        "p0pos {} with limits {}..{} gives {lo}..{hi}, outside the absolute range 800..5400",
+                        s.p0pos, s.min_units, s.max_units
+                    ),
+                );
+            }
+            v.positive(&f("max_speed_s_per_60deg"), s.max_speed_s_per_60deg);
+            v.positive(&f("accel_deg_s2"), s.accel_deg_s2);
+            v.non_negative(&f("deadband_units"), s.deadband_units);
+            v.range(&f("backlash_deg"), s.backlash_deg, 0.0, 10.0);
+            if s.true_map.scale_deg_per_unit == 0.0 || !s.true_map.scale_deg_per_unit.is_finite() {
+                v.fail(&f("true_map.scale_deg_per_unit"), "must be non-zero".into());
+            }
+            // The map must be monotonic over the travel, or the servo could not hold a position.
+            let m = s.true_map;
+            let slope = |u: f64| m.scale_deg_per_unit + 3.0 * m.cubic_deg * u * u / 1400f64.powi(3);
+            let (s0, s1) = (slope(0.0), slope(1400.0));
+            if s0.signum() != s1.signum() {
+                v.fail(
+                    &f("true_map.cubic_deg"),
+                    "the map is not monotonic over ±1400 units".into(),
+                );
+            }
+        }
+    }
+
+    fn validate_camera(&self, v: &mut Validator) {
+        let c = &self.camera;
+        if c.position_mm[2] <= self.pieces.tallest_mm() {
+            v.fail(
+                "camera.position_mm",
+                format!(
+                    "camera at z = {} mm is below the top of the pieces (it must look down on the board)",
+                    c.position_mm[2]
+                ),
+            );
+        }
+        let axis = [
+            c.look_at_mm[0] - c.position_mm[0],
+            c.look_at_mm[1] - c.position_mm[1],
+            c.look_at_mm[2] - c.position_mm[2],
+        ];
+        if axis[2] >= 0.0 {
+            v.fail("camera.look_at_mm", "the camera must look downwards".into());
+        }
+        let cross = [
+            axis[1] * c.up[2] - axis[2] * c.up[1],
+            axis[2] * c.up[0] - axis[0] * c.up[2],
+            axis[0] * c.up[1] - axis[1] * c.up[0],
+        ];
+        if cross.iter().map(|x| x * x).sum::<f64>() < 1e-9 {
+            v.fail("camera.up", "must not be parallel to the optical axis".into());
+        }
+        if c.resolution[0] < 16 || c.resolution[1] < 16 || c.resolution[0] > 4096 || c.resolution[1] > 4096 {
+            v.fail("camera.resolution", "each side must be 16..4096 pixels".into());
+        }
+        v.range("camera.vertical_fov_deg", c.vertical_fov_deg, 1.0, 120.0);
+        if !(1..=4).contains(&c.supersample) {
+            v.fail("camera.supersample", "must be 1..4".into());
+        }
+    }
+
+    /// Centre of a square in the board frame, mm, before board rotation/shift.
+    pub fn square_center_in_board(&self, file: u8, rank: u8) -> [f64; 2] {
+        let s = self.board.square_mm;
+        [(file as f64 + 0.5) * s, (rank as f64 + 0.5) * s]
+    }
+}
+
+/// Lower-case English name of a piece type, as used in scene fields.
+pub fn role_name(role: Role) -> &'static str {
+    match role {
+        Role::Pawn => "pawn",
+        Role::Knight => "knight",
+        Role::Bishop => "bishop",
+        Role::Rook => "rook",
+        Role::Queen => "queen",
+        Role::King => "king",
+    }
+}
+
+#[derive(Default)]
+struct Validator {
+    problems: Vec<Problem>,
+}
+
+impl Validator {
+    fn fail(&mut self, field: &str, message: String) {
+        self.problems.push(Problem {
+            field: field.to_string(),
+            message,
+        });
+    }
+    fn positive(&mut self, field: &str, x: f64) {
+        if !(x.is_finite() && x > 0.0) {
+            self.fail(field, format!("must be a positive number, got {x}"));
+        }
+    }
+    fn non_negative(&mut self, field: &str, x: f64) {
+        if !(x.is_finite() && x >= 0.0) {
+            self.fail(field, format!("must be zero or positive, got {x}"));
+        }
+    }
+    fn range(&mut self, field: &str, x: f64, lo: f64, hi: f64) {
+        if !(x.is_finite() && x >= lo && x <= hi) {
+            self.fail(field, format!("must be within {lo}..{hi}, got {x}"));
+        }
+    }
+}
+
+fn path_string(p: &serde_path_to_error::Path) -> Option<String> {
+    let mut s = String::new();
+    for seg in p.iter() {
+        match seg {
+            serde_path_to_error::Segment::Seq { index } => s.push_str(&format!("[{index}]")),
+            serde_path_to_error::Segment::Map { key } => {
+                if !s.is_empty() {
+                    s.push('.');
+                }
+                s.push_str(key);
+            }
+            serde_path_to_error::Segment::Enum { variant } => {
+                if !s.is_empty() {
+                    s.push('.');
+                }
+                s.push_str(variant);
+            }
+            serde_path_to_error::Segment::Unknown => {}
+        }
+    }
+    (!s.is_empty()).then_some(s)
+}
+
+/// Best-effort line of the last key of a dotted field path in a TOML text.
+fn find_key_line(text: &str, field: &str) -> Option<usize> {
+    let key = field.rsplit('.').next()?.split('[').next()?;
+    text.lines().position(|l| {
+        let t = l.trim_start();
+        t.starts_with(key) && t[key.len()..].trim_start().starts_with('=')
+    })
+    .map(|i| i + 1)
+}
+
+fn resolve_base(
+    mut value: toml::Table,
+    path: &Path,
+    depth: usize,
+) -> Result<toml::Table, SceneError> {
+    let Some(base) = value.remove("base") else {
+        return Ok(value);
+    };
+    let toml::Value::String(base) = base else {
+        return Err(SceneError::Field {
+            path: path.to_owned(),
+            field: Some("base".into()),
+            message: "must be a path string".into(),
+        });
+    };
+    let base_path = path.parent().unwrap_or(Path::new(".")).join(&base);
+    if depth >= MAX_BASE_DEPTH {
+        return Err(SceneError::BaseCycle {
+            path: path.to_owned(),
+            base: base_path,
+        });
+    }
+    let base_text = std::fs::read_to_string(&base_path).map_err(|source| SceneError::Read {
+        path: base_path.clone(),
+        source,
+    })?;
+    let base_value: toml::Table = toml::from_str(&base_text).map_err(|e| SceneError::Parse {
+        path: base_path.clone(),
+        message: e.to_string(),
+    })?;
+    let mut merged = resolve_base(base_value, &base_path, depth + 1)?;
+    merge_tables(&mut merged, value);
+    Ok(merged)
+}
+
+fn merge_tables(into: &mut toml::Table, over: toml::Table) {
+    for (k, v) in over {
+        match (into.get_mut(&k), v) {
+            (Some(toml::Value::Table(a)), toml::Value::Table(b)) => merge_tables(a, b),
+            (Some(toml::Value::Array(a)), toml::Value::Array(b))
+                if b.iter().all(|x| x.is_table()) && a.iter().all(|x| x.is_table()) =>
+            {
+                for (i, item) in b.into_iter().enumerate() {
+                    match (a.get_mut(i), item) {
+                        (Some(toml::Value::Table(at)), toml::Value::Table(bt)) => {
+                            merge_tables(at, bt)
+                        }
+                        (_, item) => a.push(item),
+                    }
+                }
+            }
+            (_, v) => {
+                into.insert(k, v);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_scene_is_valid() {
+        let s = Scene::default_scene();
+        assert_eq!(s.validate(), vec![]);
+    }
+
+    #[test]
+    fn unknown_field_is_named() {
+        let text = DEFAULT_SCENE_TOML.replace("square_mm = 30.0", "square_mm = 30.0\nsquare_size = 3");
+        let err = Scene::from_toml_str(&text, Path::new("x.toml")).unwrap_err().to_string();
+        assert!(err.contains("x.toml"), "{err}");
+        assert!(err.contains("board"), "{err}");
+        assert!(err.contains("square_size"), "{err}");
+    }
+
+    #[test]
+    fn negative_square_is_refused() {
+        let mut s = Scene::default_scene();
+        s.board.square_mm = -30.0;
+        let p = s.validate();
+        assert!(p.iter().any(|p| p.field == "board.square_mm"), "{p:?}");
+    }
+
+    #[test]
+    fn servo_limits_outside_absolute_range_are_refused() {
+        let mut s = Scene::default_scene();
+        s.arm.servos[2].p0pos = 4500;
+        let p = s.validate();
+        assert!(p.iter().any(|p| p.field == "arm.servos[2].min_units"), "{p:?}");
+    }
+
+    #[test]
+    fn wide_piece_and_low_camera_are_refused() {
+        let mut s = Scene::default_scene();
+        s.pieces.king.diameter_mm = 31.0;
+        s.camera.position_mm[2] = -10.0;
+        let p = s.validate();
+        assert!(p.iter().any(|p| p.field == "pieces.king.diameter_mm"), "{p:?}");
+        assert!(p.iter().any(|p| p.field == "camera.position_mm"), "{p:?}");
+    }
+
+    #[test]
+    fn merge_overrides_array_elements() {
+        let mut a: toml::Table = toml::from_str("[[s]]\nx=1\ny=2\n[[s]]\nx=3\ny=4").unwrap();
+        let b: toml::Table = toml::from_str("[[s]]\n[[s]]\ny=9").unwrap();
+        merge_tables(&mut a, b);
+        let s = a["s"].as_array().unwrap();
+        assert_eq!(s[0]["y"].as_integer(), Some(2));
+        assert_eq!(s[1]["y"].as_integer(), Some(9));
+        assert_eq!(s[1]["x"].as_integer(), Some(3));
+    }
+}
+
+/// What `scene check` reports.
+#[derive(Debug, Clone, Serialize)]
+pub struct CheckReport {
+    pub ok: bool,
+    pub path: String,
+    pub name: String,
+    pub errors: Vec<String>,
+}
+
+/// Loads and validates a scene file for `scene check`: every error as a line
+/// naming the file and the field.
+pub fn check(path: &Path) -> CheckReport {
+    match Scene::load_unvalidated(path) {
+        Err(e) => CheckReport {
+            ok: false,
+            path: path.display().to_string(),
+            name: String::new(),
+            errors: vec![e.to_string()],
+        },
+        Ok(scene) => {
+            let errors: Vec<String> = scene
+                .validate()
+                .iter()
+                .map(|p| format!("{}: {p}", path.display()))
+                .collect();
+            CheckReport {
+                ok: errors.is_empty(),
+                path: path.display().to_string(),
+                name: scene.name,
+                errors,
+            }
+        }
+    }
+}
