@@ -51,13 +51,25 @@ fn physics(scene: &Scene) -> Result<(f64, f64, f64), String> {
     let e2 = frames::square_center_mm(scene, 4, 1);
     let e4 = frames::square_center_mm(scene, 4, 3);
     for round in 0..3 {
-        let (from, to) = if round % 2 == 0 { (Square::E2, e4) } else { (Square::E4, e2) };
+        let (from, to) = if round % 2 == 0 {
+            (Square::E2, e4)
+        } else {
+            (Square::E4, e2)
+        };
         let piece = world
             .piece_on(from)
             .ok_or_else(|| format!("bench: no piece on {from} in round {round}"))?;
-        world.hand.push(HandJob::Transfer { piece, to_mm: to, scatter: true });
+        world.hand.push(HandJob::Transfer {
+            piece,
+            to_mm: to,
+            scatter: true,
+        });
         for s in &sweeps {
-            let targets: Vec<Target> = s.iter().enumerate().map(|(channel, u)| Target { channel, units: *u }).collect();
+            let targets: Vec<Target> = s
+                .iter()
+                .enumerate()
+                .map(|(channel, u)| Target { channel, units: *u })
+                .collect();
             world.arm.controller.start_move(&targets);
             while world.arm.is_moving() {
                 world.step();

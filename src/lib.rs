@@ -14,5 +14,6 @@
 //! See `ARCHITECTURE.md` for the module map and the data flow.
 
 pub mod bench;
+pub mod robot;
 pub mod scene;
 pub mod sim;

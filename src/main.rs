@@ -9,7 +9,11 @@ use clap::{Parser, Subcommand};
 use marineblue::scene::{Scene, SceneError};
 
 #[derive(Parser)]
-#[command(name = "marineblue", version, about = "Digital twin of the MarineBlue chess robot")]
+#[command(
+    name = "marineblue",
+    version,
+    about = "Digital twin of the MarineBlue chess robot"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -76,7 +80,9 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             );
             Ok(ExitCode::from(3))
         }
-        Command::Scene { command: SceneCommand::Check { path, json } } => {
+        Command::Scene {
+            command: SceneCommand::Check { path, json },
+        } => {
             let path = path.unwrap_or_else(|| PathBuf::from(marineblue::scene::DEFAULT_SCENE_PATH));
             let report = marineblue::scene::check(&path);
             if json {
@@ -88,15 +94,24 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     eprintln!("{e}");
                 }
             }
-            Ok(if report.ok { ExitCode::SUCCESS } else { ExitCode::from(1) })
+            Ok(if report.ok {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            })
         }
         Command::Bench { scene, json } => {
             let scene = load_scene(&scene)?;
-            let report = marineblue::bench::run(&scene).map_err(anyhow::Error::msg).context("benchmark failed")?;
+            let report = marineblue::bench::run(&scene)
+                .map_err(anyhow::Error::msg)
+                .context("benchmark failed")?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&report)?);
             } else {
-                println!("physics_realtime_factor  {:.1}", report.physics_realtime_factor);
+                println!(
+                    "physics_realtime_factor  {:.1}",
+                    report.physics_realtime_factor
+                );
                 println!("physics_us_per_step      {:.1}", report.physics_us_per_step);
             }
             Ok(ExitCode::SUCCESS)

@@ -242,6 +242,8 @@ pub struct Arm {
     pub gripper_length_mm: f64,
     /// Width of the segments (visual and collision), mm.
     pub segment_width_mm: f64,
+    /// While carrying, the carried piece's bottom clears the tallest piece by this, mm.
+    pub carry_clearance_mm: f64,
     pub rgb: Rgb,
     pub gripper: Gripper,
     /// Servos 1..5 in order: base, shoulder, wrist, tilt, gripper.
@@ -262,6 +264,8 @@ pub struct Gripper {
     pub finger_thickness_mm: f64,
     /// Finger width (across the closing direction), mm.
     pub finger_width_mm: f64,
+    /// The grasp point sits this far below a piece's top when it is held, mm.
+    pub grip_below_top_mm: f64,
     /// Inner radius of the hemispherical cups, mm.
     pub cup_radius_mm: f64,
     /// Largest offset of the piece axis from the gripper axis that the cups
@@ -284,6 +288,25 @@ pub struct TrueMap {
 }
 
 impl TrueMap {
+    /// Position units that give a joint angle (inverse of [`TrueMap::angle_deg`]),
+    /// by Newton's method on the monotonic map; `None` if no finite answer.
+    pub fn units_for_angle(&self, angle_deg: f64) -> Option<f64> {
+        let mut u = (angle_deg - self.offset_deg) / self.scale_deg_per_unit;
+        for _ in 0..50 {
+            let f = self.angle_deg(u) - angle_deg;
+            let df = self.scale_deg_per_unit + 3.0 * self.cubic_deg * u * u / 1400f64.powi(3);
+            if df == 0.0 || !df.is_finite() {
+                return None;
+            }
+            let step = f / df;
+            u -= step;
+            if step.abs() < 1e-9 {
+                break;
+            }
+        }
+        u.is_finite().then_some(u)
+    }
+
     /// Joint angle in degrees at (fractional) position units.
     pub fn angle_deg(&self, units: f64) -> f64 {
         let n = units / 1400.0;
@@ -615,7 +638,10 @@ impl Scene {
             v.fail("lights.direction", "must not be the zero vector".into());
         }
         if l.intensity + l.ambient <= 0.0 {
-            v.fail("lights", "no light at all: the camera would see black".into());
+            v.fail(
+                "lights",
+                "no light at all: the camera would see black".into(),
+            );
         }
 
         let h = &self.hand;
@@ -644,8 +670,18 @@ impl Scene {
 
         let r = &self.randomization;
         v.range("randomization.light_intensity", r.light_intensity, 0.0, 0.9);
-        v.range("randomization.camera_jitter_mm", r.camera_jitter_mm, 0.0, 50.0);
-        v.range("randomization.camera_jitter_deg", r.camera_jitter_deg, 0.0, 5.0);
+        v.range(
+            "randomization.camera_jitter_mm",
+            r.camera_jitter_mm,
+            0.0,
+            50.0,
+        );
+        v.range(
+            "randomization.camera_jitter_deg",
+            r.camera_jitter_deg,
+            0.0,
+            5.0,
+        );
         v.range("randomization.noise_sigma", r.noise_sigma, 0.0, 64.0);
         v.range("randomization.exposure", r.exposure, 0.0, 0.9);
         v.range("randomization.white_balance", r.white_balance, 0.0, 0.5);
@@ -717,6 +753,22 @@ impl Scene {
         v.positive("arm.l4_mm", a.l4_mm);
         v.positive("arm.gripper_length_mm", a.gripper_length_mm);
         v.positive("arm.segment_width_mm", a.segment_width_mm);
+        v.positive("arm.carry_clearance_mm", a.carry_clearance_mm);
+        v.positive("arm.gripper.grip_below_top_mm", a.gripper.grip_below_top_mm);
+        for role in Role::ALL {
+            let h = self.pieces.shape(role).height_mm;
+            if a.gripper.grip_below_top_mm >= 0.8 * h {
+                v.fail(
+                    "arm.gripper.grip_below_top_mm",
+                    format!(
+                        "a {} mm {} cannot be held {} mm below its top",
+                        h,
+                        role_name(role),
+                        a.gripper.grip_below_top_mm
+                    ),
+                );
+            }
+        }
         if a.plane_height_mm <= self.pieces.tallest_mm() {
             v.fail(
                 "arm.plane_height_mm",
@@ -812,10 +864,20 @@ impl Scene {
             axis[0] * c.up[1] - axis[1] * c.up[0],
         ];
         if cross.iter().map(|x| x * x).sum::<f64>() < 1e-9 {
-            v.fail("camera.up", "must not be parallel to the optical axis".into());
+            v.fail(
+                "camera.up",
+                "must not be parallel to the optical axis".into(),
+            );
         }
-        if c.resolution[0] < 16 || c.resolution[1] < 16 || c.resolution[0] > 4096 || c.resolution[1] > 4096 {
-            v.fail("camera.resolution", "each side must be 16..4096 pixels".into());
+        if c.resolution[0] < 16
+            || c.resolution[1] < 16
+            || c.resolution[0] > 4096
+            || c.resolution[1] > 4096
+        {
+            v.fail(
+                "camera.resolution",
+                "each side must be 16..4096 pixels".into(),
+            );
         }
         v.range("camera.vertical_fov_deg", c.vertical_fov_deg, 1.0, 120.0);
         if !(1..=4).contains(&c.supersample) {
@@ -897,11 +959,12 @@ fn path_string(p: &serde_path_to_error::Path) -> Option<String> {
 /// Best-effort line of the last key of a dotted field path in a TOML text.
 fn find_key_line(text: &str, field: &str) -> Option<usize> {
     let key = field.rsplit('.').next()?.split('[').next()?;
-    text.lines().position(|l| {
-        let t = l.trim_start();
-        t.starts_with(key) && t[key.len()..].trim_start().starts_with('=')
-    })
-    .map(|i| i + 1)
+    text.lines()
+        .position(|l| {
+            let t = l.trim_start();
+            t.starts_with(key) && t[key.len()..].trim_start().starts_with('=')
+        })
+        .map(|i| i + 1)
 }
 
 fn resolve_base(
@@ -974,8 +1037,11 @@ mod tests {
 
     #[test]
     fn unknown_field_is_named() {
-        let text = DEFAULT_SCENE_TOML.replace("square_mm = 30.0", "square_mm = 30.0\nsquare_size = 3");
-        let err = Scene::from_toml_str(&text, Path::new("x.toml")).unwrap_err().to_string();
+        let text =
+            DEFAULT_SCENE_TOML.replace("square_mm = 30.0", "square_mm = 30.0\nsquare_size = 3");
+        let err = Scene::from_toml_str(&text, Path::new("x.toml"))
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("x.toml"), "{err}");
         assert!(err.contains("board"), "{err}");
         assert!(err.contains("square_size"), "{err}");
@@ -994,7 +1060,10 @@ mod tests {
         let mut s = Scene::default_scene();
         s.arm.servos[2].p0pos = 4500;
         let p = s.validate();
-        assert!(p.iter().any(|p| p.field == "arm.servos[2].min_units"), "{p:?}");
+        assert!(
+            p.iter().any(|p| p.field == "arm.servos[2].min_units"),
+            "{p:?}"
+        );
     }
 
     #[test]
@@ -1003,7 +1072,10 @@ mod tests {
         s.pieces.king.diameter_mm = 31.0;
         s.camera.position_mm[2] = -10.0;
         let p = s.validate();
-        assert!(p.iter().any(|p| p.field == "pieces.king.diameter_mm"), "{p:?}");
+        assert!(
+            p.iter().any(|p| p.field == "pieces.king.diameter_mm"),
+            "{p:?}"
+        );
         assert!(p.iter().any(|p| p.field == "camera.position_mm"), "{p:?}");
     }
 
@@ -1026,6 +1098,13 @@ pub struct CheckReport {
     pub path: String,
     pub name: String,
     pub errors: Vec<String>,
+    /// Squares the true arm reaches at grasp and carry height for every piece type.
+    pub reachable_squares: usize,
+    /// Graveyard slots and reserve queens reached likewise, of `off_board_places`.
+    pub reachable_off_board: usize,
+    pub off_board_places: usize,
+    /// Smallest joint margin to a servo limit over all those poses, degrees.
+    pub min_joint_margin_deg: f64,
 }
 
 /// Loads and validates a scene file for `scene check`: every error as a line
@@ -1037,18 +1116,34 @@ pub fn check(path: &Path) -> CheckReport {
             path: path.display().to_string(),
             name: String::new(),
             errors: vec![e.to_string()],
+            reachable_squares: 0,
+            reachable_off_board: 0,
+            off_board_places: 0,
+            min_joint_margin_deg: 0.0,
         },
         Ok(scene) => {
-            let errors: Vec<String> = scene
+            let mut errors: Vec<String> = scene
                 .validate()
                 .iter()
                 .map(|p| format!("{}: {p}", path.display()))
                 .collect();
+            // Reach needs a sane arm; only judge it when the arm itself is valid.
+            let arm_ok = !errors.iter().any(|e| e.contains(": arm."));
+            let reach = arm_ok.then(|| crate::sim::reach::check(&scene));
+            if let Some(r) = &reach {
+                for p in &r.problems {
+                    errors.push(format!("{}: unreachable: {p}", path.display()));
+                }
+            }
             CheckReport {
                 ok: errors.is_empty(),
                 path: path.display().to_string(),
                 name: scene.name,
                 errors,
+                reachable_squares: reach.as_ref().map_or(0, |r| r.reachable_squares),
+                reachable_off_board: reach.as_ref().map_or(0, |r| r.reachable_off_board),
+                off_board_places: reach.as_ref().map_or(0, |r| r.off_board_places),
+                min_joint_margin_deg: reach.as_ref().map_or(0.0, |r| r.min_joint_margin_deg),
             }
         }
     }

@@ -136,8 +136,16 @@ fn part_half_extents(g: &ArmGeometry) -> [[f64; 3]; 8] {
         [g.l[2] / 2.0, w, t],
         [g.l[3] / 2.0, w, t],
         [t, w, (g.h_mm - 4.0).max(1.0) / 2.0],
-        [gr.finger_width_mm / 2.0, gr.finger_thickness_mm / 2.0, finger_len / 2.0],
-        [gr.finger_width_mm / 2.0, gr.finger_thickness_mm / 2.0, finger_len / 2.0],
+        [
+            gr.finger_width_mm / 2.0,
+            gr.finger_thickness_mm / 2.0,
+            finger_len / 2.0,
+        ],
+        [
+            gr.finger_width_mm / 2.0,
+            gr.finger_thickness_mm / 2.0,
+            finger_len / 2.0,
+        ],
     ]
 }
 
@@ -160,11 +168,12 @@ impl SimArm {
         }
         let halves = part_half_extents(&geometry);
         let bodies = halves.map(|h| {
-            world.insert(
-                RigidBodyBuilder::kinematic_position_based(),
-                ColliderBuilder::cuboid(m(h[0]), m(h[1]), m(h[2])).friction(0.8),
-            )
-            .0
+            world
+                .insert(
+                    RigidBodyBuilder::kinematic_position_based(),
+                    ColliderBuilder::cuboid(m(h[0]), m(h[1]), m(h[2])).friction(0.8),
+                )
+                .0
         });
         let mut arm = SimArm {
             geometry,
@@ -216,7 +225,8 @@ impl SimArm {
     /// True pose of the whole arm.
     pub fn pose(&self) -> ArmPose {
         let j = self.true_joint_deg();
-        self.geometry.pose([j[0], j[1], j[2], j[3]], self.opening_mm())
+        self.geometry
+            .pose([j[0], j[1], j[2], j[3]], self.opening_mm())
     }
 
     /// Poses of the 8 parts, world frame (m).
@@ -249,7 +259,16 @@ impl SimArm {
         let off = m(p.opening_mm / 2.0 + gr.finger_thickness_mm / 2.0);
         let fa = Pose::from_parts(finger_centre + across * off, tilt);
         let fb = Pose::from_parts(finger_centre - across * off, tilt);
-        [base, seg(b, j1, h1), seg(j1, j2, h2), seg(j2, j3, h3), seg4, palm, fa, fb]
+        [
+            base,
+            seg(b, j1, h1),
+            seg(j1, j2, h2),
+            seg(j2, j3, h3),
+            seg4,
+            palm,
+            fa,
+            fb,
+        ]
     }
 
     /// Half extents of the parts, mm.
@@ -258,7 +277,12 @@ impl SimArm {
     }
 
     /// Advances controller, servos, bodies and grasp by `dt`.
-    pub(crate) fn step(&mut self, dt: f64, world: &mut PhysicsWorld, pieces: &mut [super::world::SimPiece]) {
+    pub(crate) fn step(
+        &mut self,
+        dt: f64,
+        world: &mut PhysicsWorld,
+        pieces: &mut [super::world::SimPiece],
+    ) {
         self.clock_s += dt;
         self.controller.step(dt);
         for (i, s) in self.servos.iter_mut().enumerate() {
@@ -301,7 +325,8 @@ impl SimArm {
                 );
                 let plumb = Rotation::from_rotation_z(h.yaw);
                 let rot = h.start_rotation.slerp(plumb, t as f32);
-                world.bodies[pieces[h.piece].body].set_next_kinematic_position(Pose::from_parts(centre, rot));
+                world.bodies[pieces[h.piece].body]
+                    .set_next_kinematic_position(Pose::from_parts(centre, rot));
             }
             return;
         }
@@ -325,7 +350,12 @@ impl SimArm {
             let dy = gp[1] - mm(c.y);
             let d = (dx * dx + dy * dy).sqrt();
             let rel = gp[2] - bottom;
-            if d <= cap && rel >= 0.4 * p.height_mm && rel <= p.height_mm + 1.0 && raw_opening <= p.diameter_mm + 0.5 && best.is_none_or(|(_, bd)| d < bd) {
+            if d <= cap
+                && rel >= 0.4 * p.height_mm
+                && rel <= p.height_mm + 1.0
+                && raw_opening <= p.diameter_mm + 0.5
+                && best.is_none_or(|(_, bd)| d < bd)
+            {
                 best = Some((i, d));
             }
         }

@@ -96,7 +96,8 @@ impl Profile {
             0.5 * self.v * self.t_acc + self.v * (t - self.t_acc)
         } else {
             let td = total - t;
-            let d_total = 0.5 * self.v * self.t_acc + self.v * self.t_cruise + 0.5 * self.v * self.t_dec;
+            let d_total =
+                0.5 * self.v * self.t_acc + self.v * self.t_cruise + 0.5 * self.v * self.t_dec;
             d_total - 0.5 * self.decel * td * td
         };
         let dir = (self.end - self.start).signum();
@@ -259,8 +260,14 @@ mod tests {
     fn coordinated_move_finishes_together() {
         let mut b = ControllerBox::new(2, 0.02);
         b.start_move(&[
-            Target { channel: 0, units: 1000.0 },
-            Target { channel: 1, units: 100.0 },
+            Target {
+                channel: 0,
+                units: 1000.0,
+            },
+            Target {
+                channel: 1,
+                units: 100.0,
+            },
         ]);
         let mut frames = 0;
         let mut done = [None, None];
@@ -281,7 +288,10 @@ mod tests {
     #[test]
     fn speed_never_exceeds_maxspd() {
         let mut b = ControllerBox::new(1, 0.02);
-        b.start_move(&[Target { channel: 0, units: 2000.0 }]);
+        b.start_move(&[Target {
+            channel: 0,
+            units: 2000.0,
+        }]);
         assert!(b.pinned(0));
         let mut last = 0.0;
         while b.is_moving() {

@@ -23,7 +23,11 @@ const GRIP_PAUSE_S: f64 = 0.15;
 pub enum HandJob {
     /// Move a piece (index into the world's pieces) to a board-frame point, mm.
     /// `scatter`: add the person's placement scatter.
-    Transfer { piece: usize, to_mm: [f64; 2], scatter: bool },
+    Transfer {
+        piece: usize,
+        to_mm: [f64; 2],
+        scatter: bool,
+    },
     /// Hover over a board-frame point (mm, grasp point height) for a time, seconds.
     Hover { at_mm: [f64; 3], seconds: f64 },
     /// Go back to the rest position.
@@ -32,9 +36,16 @@ pub enum HandJob {
 
 #[derive(Debug, Clone, Copy)]
 enum Leg {
-    Go { from: [f64; 3], to: [f64; 3], duration: f64 },
+    Go {
+        from: [f64; 3],
+        to: [f64; 3],
+        duration: f64,
+    },
     Pause(f64),
-    Grip { piece: usize, yaw_delta: f64 },
+    Grip {
+        piece: usize,
+        yaw_delta: f64,
+    },
     Release,
 }
 
@@ -66,7 +77,11 @@ impl SimHand {
         let palm = world
             .insert(
                 RigidBodyBuilder::kinematic_position_based(),
-                ColliderBuilder::cuboid(m(h.size_mm[0] / 2.0), m(h.size_mm[1] / 2.0), m(h.size_mm[2] / 2.0)),
+                ColliderBuilder::cuboid(
+                    m(h.size_mm[0] / 2.0),
+                    m(h.size_mm[1] / 2.0),
+                    m(h.size_mm[2] / 2.0),
+                ),
             )
             .0;
         let finger = || {
@@ -76,8 +91,12 @@ impl SimHand {
                 m((PALM_ABOVE_GRASP_MM + 6.0) / 2.0),
             )
         };
-        let fa = world.insert(RigidBodyBuilder::kinematic_position_based(), finger()).0;
-        let fb = world.insert(RigidBodyBuilder::kinematic_position_based(), finger()).0;
+        let fa = world
+            .insert(RigidBodyBuilder::kinematic_position_based(), finger())
+            .0;
+        let fb = world
+            .insert(RigidBodyBuilder::kinematic_position_based(), finger())
+            .0;
         let hand = SimHand {
             bodies: [palm, fa, fb],
             size_mm: h.size_mm,
@@ -119,7 +138,11 @@ impl SimHand {
     /// Part poses: palm above the grasp point, fingers either side of it.
     pub fn part_poses(&self) -> [Pose; 3] {
         let p = self.position_mm;
-        let palm = Vector::new(m(p[0]), m(p[1]), m(p[2] + PALM_ABOVE_GRASP_MM + self.size_mm[2] / 2.0));
+        let palm = Vector::new(
+            m(p[0]),
+            m(p[1]),
+            m(p[2] + PALM_ABOVE_GRASP_MM + self.size_mm[2] / 2.0),
+        );
         let fz = m(p[2] + (PALM_ABOVE_GRASP_MM - 6.0) / 2.0);
         let off = m(self.opening_mm / 2.0 + FINGER_THICKNESS_MM / 2.0);
         [
@@ -131,12 +154,25 @@ impl SimHand {
 
     /// Half extents of the parts, mm.
     pub fn part_half_extents_mm(&self) -> [[f64; 3]; 3] {
-        let f = [FINGER_THICKNESS_MM / 2.0, 6.0, (PALM_ABOVE_GRASP_MM + 6.0) / 2.0];
-        [[self.size_mm[0] / 2.0, self.size_mm[1] / 2.0, self.size_mm[2] / 2.0], f, f]
+        let f = [
+            FINGER_THICKNESS_MM / 2.0,
+            6.0,
+            (PALM_ABOVE_GRASP_MM + 6.0) / 2.0,
+        ];
+        [
+            [
+                self.size_mm[0] / 2.0,
+                self.size_mm[1] / 2.0,
+                self.size_mm[2] / 2.0,
+            ],
+            f,
+            f,
+        ]
     }
 
     fn go(&mut self, from: [f64; 3], to: [f64; 3]) -> [f64; 3] {
-        let d = ((to[0] - from[0]).powi(2) + (to[1] - from[1]).powi(2) + (to[2] - from[2]).powi(2)).sqrt();
+        let d = ((to[0] - from[0]).powi(2) + (to[1] - from[1]).powi(2) + (to[2] - from[2]).powi(2))
+            .sqrt();
         // Human reach: minimum-jerk-like, at least 0.15 s per leg.
         let duration = (1.5 * d / self.speed).max(0.15);
         self.legs.push_back(Leg::Go { from, to, duration });
@@ -146,7 +182,11 @@ impl SimHand {
     fn plan(&mut self, job: HandJob, pieces: &[SimPiece], world: &PhysicsWorld, rng: &mut Pcg64) {
         let start = self.position_mm;
         match job {
-            HandJob::Transfer { piece, to_mm, scatter } => {
+            HandJob::Transfer {
+                piece,
+                to_mm,
+                scatter,
+            } => {
                 let p = &pieces[piece];
                 let c = world.bodies[p.body].translation();
                 let (cx, cy, cz) = (mm(c.x), mm(c.y), mm(c.z));
@@ -180,7 +220,10 @@ impl SimHand {
                 let at_dst = [dst[0], dst[1], place_z];
                 let mut cur = self.go(start, above_src);
                 cur = self.go(cur, at_src);
-                self.legs.push_back(Leg::Grip { piece, yaw_delta: yaw });
+                self.legs.push_back(Leg::Grip {
+                    piece,
+                    yaw_delta: yaw,
+                });
                 self.legs.push_back(Leg::Pause(GRIP_PAUSE_S));
                 cur = self.go(cur, above_src);
                 cur = self.go(cur, above_dst);
@@ -204,7 +247,13 @@ impl SimHand {
     }
 
     /// Advances the hand by `dt`.
-    pub(crate) fn step(&mut self, dt: f64, world: &mut PhysicsWorld, pieces: &mut [SimPiece], rng: &mut Pcg64) {
+    pub(crate) fn step(
+        &mut self,
+        dt: f64,
+        world: &mut PhysicsWorld,
+        pieces: &mut [SimPiece],
+        rng: &mut Pcg64,
+    ) {
         if self.legs.is_empty() {
             if let Some(job) = self.jobs.pop_front() {
                 self.plan(job, pieces, world, rng);
@@ -215,7 +264,9 @@ impl SimHand {
         }
         let mut remaining = dt;
         while remaining > 0.0 {
-            let Some(leg) = self.legs.front().copied() else { break };
+            let Some(leg) = self.legs.front().copied() else {
+                break;
+            };
             match leg {
                 Leg::Go { from, to, duration } => {
                     let t = (self.leg_t + remaining).min(duration);
@@ -249,7 +300,11 @@ impl SimHand {
                     let (yaw, _, _) = body.rotation().to_euler(rapier3d::glamx::EulerRot::ZYX);
                     body.set_body_type(RigidBodyType::KinematicPositionBased, true);
                     p.held = true;
-                    let off = [mm(c.x) - self.position_mm[0], mm(c.y) - self.position_mm[1], mm(c.z) - self.position_mm[2]];
+                    let off = [
+                        mm(c.x) - self.position_mm[0],
+                        mm(c.y) - self.position_mm[1],
+                        mm(c.z) - self.position_mm[2],
+                    ];
                     self.held = Some((piece, off, yaw as f64, yaw as f64 + yaw_delta));
                     self.opening_mm = p.diameter_mm;
                     self.legs.pop_front();
@@ -280,8 +335,10 @@ impl SimHand {
                 m(self.position_mm[1] + off[1]),
                 m(self.position_mm[2] + off[2]),
             );
-            world.bodies[pieces[*piece].body]
-                .set_next_kinematic_position(Pose::from_parts(c, Rotation::from_rotation_z(*yaw as f32)));
+            world.bodies[pieces[*piece].body].set_next_kinematic_position(Pose::from_parts(
+                c,
+                Rotation::from_rotation_z(*yaw as f32),
+            ));
         }
     }
 }

@@ -9,6 +9,7 @@ pub mod clock;
 pub mod controller;
 pub mod frames;
 pub mod hand;
+pub mod reach;
 pub mod servo;
 pub mod world;
 

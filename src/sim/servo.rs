@@ -77,7 +77,9 @@ impl ServoModel {
         let desired = if error.abs() > self.half_deadband_deg + 1e-9 {
             // Brake so as to stop at the edge of the dead band.
             let room = error.abs() - self.half_deadband_deg;
-            let v = (2.0 * self.accel_deg_s2 * room).sqrt().min(self.max_speed_deg_s);
+            let v = (2.0 * self.accel_deg_s2 * room)
+                .sqrt()
+                .min(self.max_speed_deg_s);
             v.min(room / dt) * error.signum()
         } else {
             0.0
@@ -161,6 +163,9 @@ mod tests {
             }
         }
         let lag = lag.expect("output moved");
-        assert!((lag - sp.backlash_deg).abs() <= 0.1 * sp.backlash_deg, "lag {lag}");
+        assert!(
+            (lag - sp.backlash_deg).abs() <= 0.1 * sp.backlash_deg,
+            "lag {lag}"
+        );
     }
 }

@@ -100,7 +100,8 @@ impl World {
                 Vector::new(m(origin.x), m(origin.y), -m(b.thickness_mm / 2.0)),
                 Rotation::from_rotation_z(yaw),
             )),
-            ColliderBuilder::cuboid(m(half), m(half), m(b.thickness_mm / 2.0)).friction(b.friction as f32),
+            ColliderBuilder::cuboid(m(half), m(half), m(b.thickness_mm / 2.0))
+                .friction(b.friction as f32),
         );
         // Table under the board and graveyards.
         let t = b.table_half_size_mm;
@@ -135,7 +136,17 @@ impl World {
         }
         for color in [Color::White, Color::Black] {
             let at = scene.graveyard.reserve_queen_mm(color);
-            pieces.push(spawn_piece(&mut physics, scene, Piece { color, role: Role::Queen }, at, 0.0, true));
+            pieces.push(spawn_piece(
+                &mut physics,
+                scene,
+                Piece {
+                    color,
+                    role: Role::Queen,
+                },
+                at,
+                0.0,
+                true,
+            ));
         }
         let arm = SimArm::new(scene, &mut physics);
         let hand = SimHand::new(scene, &mut physics);
@@ -155,7 +166,8 @@ impl World {
     pub fn step(&mut self) {
         let dt = self.clock.step_s();
         self.arm.step(dt, &mut self.physics, &mut self.pieces);
-        self.hand.step(dt, &mut self.physics, &mut self.pieces, &mut self.rng);
+        self.hand
+            .step(dt, &mut self.physics, &mut self.pieces, &mut self.rng);
         self.physics.step();
         self.clock.advance();
     }
@@ -303,24 +315,48 @@ impl World {
 
     fn transfers_for(&mut self, mv: &shakmaty::Move) -> Option<Vec<HandJob>> {
         use shakmaty::Move as M;
-        let sqc = |w: &World, sq: Square| frames::square_center_mm(&w.scene, u8::from(sq.file()), u8::from(sq.rank()));
+        let sqc = |w: &World, sq: Square| {
+            frames::square_center_mm(&w.scene, u8::from(sq.file()), u8::from(sq.rank()))
+        };
         let mut jobs = Vec::new();
         match *mv {
-            M::Normal { from, capture, to, promotion, .. } => {
+            M::Normal {
+                from,
+                capture,
+                to,
+                promotion,
+                ..
+            } => {
                 let mover = self.piece_on(from)?;
                 if capture.is_some() {
                     let victim = self.piece_on(to)?;
                     let slot = self.next_graveyard_slot_mm(self.pieces[victim].piece.color);
-                    jobs.push(HandJob::Transfer { piece: victim, to_mm: slot, scatter: true });
+                    jobs.push(HandJob::Transfer {
+                        piece: victim,
+                        to_mm: slot,
+                        scatter: true,
+                    });
                 }
                 if let Some(role) = promotion {
                     let color = self.pieces[mover].piece.color;
                     let slot = self.next_graveyard_slot_mm(color);
-                    jobs.push(HandJob::Transfer { piece: mover, to_mm: slot, scatter: true });
+                    jobs.push(HandJob::Transfer {
+                        piece: mover,
+                        to_mm: slot,
+                        scatter: true,
+                    });
                     let new_piece = self.promotion_piece(color, role)?;
-                    jobs.push(HandJob::Transfer { piece: new_piece, to_mm: sqc(self, to), scatter: true });
+                    jobs.push(HandJob::Transfer {
+                        piece: new_piece,
+                        to_mm: sqc(self, to),
+                        scatter: true,
+                    });
                 } else {
-                    jobs.push(HandJob::Transfer { piece: mover, to_mm: sqc(self, to), scatter: true });
+                    jobs.push(HandJob::Transfer {
+                        piece: mover,
+                        to_mm: sqc(self, to),
+                        scatter: true,
+                    });
                 }
             }
             M::EnPassant { from, to } => {
@@ -328,8 +364,16 @@ impl World {
                 let victim_sq = Square::from_coords(to.file(), from.rank());
                 let victim = self.piece_on(victim_sq)?;
                 let slot = self.next_graveyard_slot_mm(self.pieces[victim].piece.color);
-                jobs.push(HandJob::Transfer { piece: victim, to_mm: slot, scatter: true });
-                jobs.push(HandJob::Transfer { piece: mover, to_mm: sqc(self, to), scatter: true });
+                jobs.push(HandJob::Transfer {
+                    piece: victim,
+                    to_mm: slot,
+                    scatter: true,
+                });
+                jobs.push(HandJob::Transfer {
+                    piece: mover,
+                    to_mm: sqc(self, to),
+                    scatter: true,
+                });
             }
             M::Castle { king, rook } => {
                 let k = self.piece_on(king)?;
@@ -338,8 +382,16 @@ impl World {
                 let color = self.pieces[k].piece.color;
                 let kt = side.king_to(color);
                 let rt = side.rook_to(color);
-                jobs.push(HandJob::Transfer { piece: k, to_mm: sqc(self, kt), scatter: true });
-                jobs.push(HandJob::Transfer { piece: r, to_mm: sqc(self, rt), scatter: true });
+                jobs.push(HandJob::Transfer {
+                    piece: k,
+                    to_mm: sqc(self, kt),
+                    scatter: true,
+                });
+                jobs.push(HandJob::Transfer {
+                    piece: r,
+                    to_mm: sqc(self, rt),
+                    scatter: true,
+                });
             }
             M::Put { .. } => return None,
         }
@@ -376,17 +428,28 @@ impl World {
         let b = &s.board;
         let yaw = Rotation::from_rotation_z(b.rotation_deg.to_radians() as f32);
         let c_board = 4.0 * b.square_mm;
-        let centre = frames::nominal_from_physical_board(s) * nalgebra::Point2::new(c_board, c_board);
+        let centre =
+            frames::nominal_from_physical_board(s) * nalgebra::Point2::new(c_board, c_board);
         let t = b.table_half_size_mm;
         out.push(Visual {
-            shape: VisualShape::Cuboid { half: Vector::new(m(t[0]), m(t[1]), m(0.5)) },
-            pose: Pose::from_translation(Vector::new(m(c_board), m(c_board), -m(b.thickness_mm + 0.5))),
+            shape: VisualShape::Cuboid {
+                half: Vector::new(m(t[0]), m(t[1]), m(0.5)),
+            },
+            pose: Pose::from_translation(Vector::new(
+                m(c_board),
+                m(c_board),
+                -m(b.thickness_mm + 0.5),
+            )),
             rgb: b.table_rgb,
         });
         let (gmin, gmax) = graveyard_bounds(s);
         out.push(Visual {
             shape: VisualShape::Cuboid {
-                half: Vector::new(m((gmax[0] - gmin[0]) / 2.0), m((gmax[1] - gmin[1]) / 2.0), m(b.thickness_mm / 2.0)),
+                half: Vector::new(
+                    m((gmax[0] - gmin[0]) / 2.0),
+                    m((gmax[1] - gmin[1]) / 2.0),
+                    m(b.thickness_mm / 2.0),
+                ),
             },
             pose: Pose::from_translation(Vector::new(
                 m((gmin[0] + gmax[0]) / 2.0),
@@ -397,8 +460,13 @@ impl World {
         });
         let half = c_board + b.frame_width_mm;
         out.push(Visual {
-            shape: VisualShape::Cuboid { half: Vector::new(m(half), m(half), m(b.thickness_mm / 2.0)) },
-            pose: Pose::from_parts(Vector::new(m(centre.x), m(centre.y), -m(b.thickness_mm / 2.0)), yaw),
+            shape: VisualShape::Cuboid {
+                half: Vector::new(m(half), m(half), m(b.thickness_mm / 2.0)),
+            },
+            pose: Pose::from_parts(
+                Vector::new(m(centre.x), m(centre.y), -m(b.thickness_mm / 2.0)),
+                yaw,
+            ),
             rgb: b.frame_rgb,
         });
         for f in 0..8u8 {
@@ -409,15 +477,29 @@ impl World {
                     shape: VisualShape::Cuboid {
                         half: Vector::new(m(b.square_mm / 2.0), m(b.square_mm / 2.0), m(0.05)),
                     },
-                    pose: Pose::from_parts(Vector::new(m(c[0]), m(c[1]), m(BOARD_THICKNESS_VISUAL_MM) - m(0.05) + 0.00002), yaw),
-                    rgb: if light { b.light_square_rgb } else { b.dark_square_rgb },
+                    pose: Pose::from_parts(
+                        Vector::new(
+                            m(c[0]),
+                            m(c[1]),
+                            m(BOARD_THICKNESS_VISUAL_MM) - m(0.05) + 0.00002,
+                        ),
+                        yaw,
+                    ),
+                    rgb: if light {
+                        b.light_square_rgb
+                    } else {
+                        b.dark_square_rgb
+                    },
                 });
             }
         }
         for p in &self.pieces {
             let body = &self.physics.bodies[p.body];
             out.push(Visual {
-                shape: VisualShape::Cylinder { radius: m(p.diameter_mm / 2.0), half_height: m(p.height_mm / 2.0) },
+                shape: VisualShape::Cylinder {
+                    radius: m(p.diameter_mm / 2.0),
+                    half_height: m(p.height_mm / 2.0),
+                },
                 pose: *body.position(),
                 rgb: s.pieces.rgb(p.piece.color),
             });
@@ -425,7 +507,13 @@ impl World {
         let arm_halves = self.arm.part_half_extents_mm();
         for (i, h) in self.arm.bodies.iter().enumerate() {
             out.push(Visual {
-                shape: VisualShape::Cuboid { half: Vector::new(m(arm_halves[i][0]), m(arm_halves[i][1]), m(arm_halves[i][2])) },
+                shape: VisualShape::Cuboid {
+                    half: Vector::new(
+                        m(arm_halves[i][0]),
+                        m(arm_halves[i][1]),
+                        m(arm_halves[i][2]),
+                    ),
+                },
                 pose: *self.physics.bodies[*h].position(),
                 rgb: if i >= 5 { s.arm.gripper.rgb } else { s.arm.rgb },
             });
@@ -433,7 +521,13 @@ impl World {
         let hand_halves = self.hand.part_half_extents_mm();
         for (i, h) in self.hand.bodies.iter().enumerate() {
             out.push(Visual {
-                shape: VisualShape::Cuboid { half: Vector::new(m(hand_halves[i][0]), m(hand_halves[i][1]), m(hand_halves[i][2])) },
+                shape: VisualShape::Cuboid {
+                    half: Vector::new(
+                        m(hand_halves[i][0]),
+                        m(hand_halves[i][1]),
+                        m(hand_halves[i][2]),
+                    ),
+                },
                 pose: *self.physics.bodies[*h].position(),
                 rgb: s.hand.rgb,
             });
@@ -453,7 +547,14 @@ impl World {
     }
 }
 
-fn spawn_piece(physics: &mut PhysicsWorld, scene: &Scene, piece: Piece, at_mm: [f64; 2], yaw: f32, reserve: bool) -> SimPiece {
+fn spawn_piece(
+    physics: &mut PhysicsWorld,
+    scene: &Scene,
+    piece: Piece,
+    at_mm: [f64; 2],
+    yaw: f32,
+    reserve: bool,
+) -> SimPiece {
     let shape = scene.pieces.shape(piece.role);
     let hh = shape.height_mm / 2.0;
     let r = shape.diameter_mm / 2.0;
@@ -498,6 +599,8 @@ pub fn graveyard_bounds(scene: &Scene) -> ([f64; 2], [f64; 2]) {
         add(scene.graveyard.reserve_queen_mm(c));
     }
     let margin = 20.0;
-    ([lo[0] - margin, lo[1] - margin], [hi[0] + margin, hi[1] + margin])
+    (
+        [lo[0] - margin, lo[1] - margin],
+        [hi[0] + margin, hi[1] + margin],
+    )
 }
-

@@ -1,1 +1,6 @@
+//! The one integration-test binary (one link on two cores); modules by area.
 
+mod cli;
+mod scenes;
+mod support;
+mod world;

@@ -1,0 +1,166 @@
+//! The rapier world: settling, the hand, the gripper, determinism.
+
+use marineblue::sim::{frames, reach, Location, World};
+use shakmaty::{fen::Fen, CastlingMode, Chess, Color, Position, Role, Square};
+
+use crate::support::*;
+
+#[test]
+fn start_position_settles_on_square_centres() {
+    let scene = default_scene();
+    let mut w = World::new(&scene, &shakmaty::Board::default(), 1);
+    w.run_for(1.0);
+    assert_eq!(w.knocked_over(), 0);
+    for (sq, _) in shakmaty::Board::default().iter() {
+        let i = w.piece_on(sq).unwrap_or_else(|| panic!("no piece on {sq}"));
+        let off = w.offset_from_square_mm(i, sq);
+        assert!(off < 0.5, "{sq}: {off} mm off centre");
+    }
+    assert_eq!(w.true_board(), shakmaty::Board::default());
+}
+
+#[test]
+fn any_fen_sets_up() {
+    let scene = default_scene();
+    let fen: Fen = "r1bqkbnr/pppp1ppp/2n5/4p3/4P3/5N2/PPPP1PPP/RNBQKB1R w KQkq - 2 3"
+        .parse()
+        .unwrap();
+    let board = fen.as_setup().board.clone();
+    let mut w = World::new(&scene, &board, 1);
+    w.run_for(0.5);
+    assert_eq!(w.true_board(), board);
+}
+
+#[test]
+fn hand_moves_e2_to_e4_upright() {
+    let scene = default_scene();
+    let mut w = World::new(&scene, &shakmaty::Board::default(), 3);
+    let pos = Chess::default();
+    let mv = shakmaty::uci::UciMove::from_ascii(b"e2e4")
+        .unwrap()
+        .to_move(&pos)
+        .unwrap();
+    assert!(w.hand_play(&mv));
+    w.run_hand(30.0);
+    w.settle(2.0);
+    let i = w.piece_on(Square::E4).expect("pawn on e4");
+    assert_eq!(w.pieces[i].piece.role, Role::Pawn);
+    let (_, tilt) = w.piece_pose_mm(i);
+    assert!(tilt < 2.0, "tilt {tilt}");
+    assert!(w.offset_from_square_mm(i, Square::E4) <= scene.hand.max_scatter_mm + 0.5);
+    assert_eq!(w.true_board(), pos.play(mv).unwrap().board().clone());
+    assert_eq!(w.knocked_over(), 0);
+}
+
+#[test]
+fn capture_puts_the_victim_in_the_graveyard() {
+    let scene = default_scene();
+    let fen: Fen = "rnbqkbnr/ppp1pppp/8/3p4/4P3/8/PPPP1PPP/RNBQKBNR w KQkq d6 0 2"
+        .parse()
+        .unwrap();
+    let pos: Chess = fen.into_position(CastlingMode::Standard).unwrap();
+    let mut w = World::new(&scene, pos.board(), 5);
+    w.settle(1.0);
+    let victim = w.piece_on(Square::D5).unwrap();
+    let mv = shakmaty::uci::UciMove::from_ascii(b"e4d5")
+        .unwrap()
+        .to_move(&pos)
+        .unwrap();
+    assert!(w.hand_play(&mv));
+    w.run_hand(60.0);
+    w.settle(2.0);
+    assert_eq!(w.location(victim), Location::OffBoard);
+    let (c, tilt) = w.piece_pose_mm(victim);
+    let slot = scene.graveyard.grid(Color::Black).slots_mm()[0];
+    let d = ((c[0] - slot[0]).powi(2) + (c[1] - slot[1]).powi(2)).sqrt();
+    assert!(
+        d < 5.0 && tilt < 2.0,
+        "victim {d} mm from its slot, tilt {tilt}"
+    );
+    assert_eq!(w.true_board(), pos.play(mv).unwrap().board().clone());
+}
+
+#[test]
+fn same_scene_and_seed_give_bit_identical_poses() {
+    let scene = default_scene();
+    let run = || {
+        let mut w = World::new(&scene, &shakmaty::Board::default(), 9);
+        let pos = Chess::default();
+        let mv = shakmaty::uci::UciMove::from_ascii(b"g1f3")
+            .unwrap()
+            .to_move(&pos)
+            .unwrap();
+        w.hand_play(&mv);
+        w.run_hand(30.0);
+        w.run_for(0.5);
+        w.pose_bits()
+    };
+    assert_eq!(run(), run());
+}
+
+#[test]
+fn centred_grasp_lifts_and_places_the_piece() {
+    let scene = default_scene();
+    let mut w = World::new(&scene, &shakmaty::Board::default(), 1);
+    w.settle(1.0);
+    let i = w.piece_on(Square::D7).unwrap();
+    let (c, _) = w.piece_pose_mm(i);
+    let open = gripper_units_for_opening(&scene, 30.0);
+    let shut = gripper_units_for_opening(&scene, 12.0);
+    let grasp = reach::grasp_height_mm(&scene, Role::Pawn);
+    let carry = reach::carry_height_mm(&scene, Role::Pawn);
+    arm_to(&mut w, [c[0], c[1]], carry, open);
+    arm_vertical(&mut w, [c[0], c[1]], carry, grasp, open);
+    arm_to(&mut w, [c[0], c[1]], grasp, shut);
+    w.run_for(0.3);
+    assert_eq!(w.location(i), Location::Held, "the cups took the pawn");
+    arm_vertical(&mut w, [c[0], c[1]], grasp, carry, shut);
+    let d5 = frames::square_center_mm(&scene, 3, 4);
+    arm_to(&mut w, d5, carry, shut);
+    arm_vertical(&mut w, d5, carry, grasp + 0.5, shut);
+    arm_to(&mut w, d5, grasp + 0.5, open);
+    w.run_for(0.3);
+    arm_vertical(&mut w, d5, grasp + 0.5, carry, open);
+    w.settle(2.0);
+    assert_eq!(w.location(i), Location::Square(Square::D5));
+    let err = w.offset_from_square_mm(i, Square::D5);
+    assert!(err < 3.0, "placed {err} mm off centre");
+    assert_eq!(w.knocked_over(), 0);
+}
+
+#[test]
+fn off_centre_grasp_fails_and_disturbs_instead_of_lifting() {
+    let scene = default_scene();
+    let mut w = World::new(&scene, &shakmaty::Board::default(), 1);
+    w.settle(1.0);
+    let i = w.piece_on(Square::D7).unwrap();
+    let (c, _) = w.piece_pose_mm(i);
+    let open = gripper_units_for_opening(&scene, 30.0);
+    let shut = gripper_units_for_opening(&scene, 4.0);
+    let grasp = reach::grasp_height_mm(&scene, Role::Pawn);
+    let carry = reach::carry_height_mm(&scene, Role::Pawn);
+    // 11 mm off along the ranks: outside the 5 mm capture radius, inside the fingers' sweep.
+    let p = [c[0], c[1] + 11.0];
+    arm_to(&mut w, p, carry, open);
+    arm_vertical(&mut w, p, carry, grasp, open);
+    arm_to(&mut w, p, grasp, shut);
+    w.run_for(0.3);
+    assert_ne!(w.location(i), Location::Held, "no silent success");
+    arm_vertical(&mut w, p, grasp, carry, shut);
+    w.settle(2.0);
+    let (after, _) = w.piece_pose_mm(i);
+    // Whatever happened (pushed aside, jammed and tipped), it is not a grasp:
+    // the pawn is not held upright in the cups.
+    let upright_in_air =
+        after[2] > scene.pieces.pawn.height_mm / 2.0 + 1.0 && w.piece_pose_mm(i).1 < 2.0;
+    assert!(
+        !upright_in_air,
+        "the pawn hangs upright from the gripper: a silent grasp"
+    );
+    let moved = ((after[0] - c[0]).powi(2) + (after[1] - c[1]).powi(2)).sqrt();
+    let tilt = w.piece_pose_mm(i).1;
+    assert!(
+        moved > 0.5 || tilt > 2.0 || w.location(i) != Location::Square(Square::D7),
+        "a finger closing on the pawn must disturb it (moved {moved} mm, tilt {tilt}°)"
+    );
+}
