@@ -4,18 +4,17 @@
 use std::time::Instant;
 
 use serde::Serialize;
-use shakmaty::{Board, Square};
+use shakmaty::{Board, Role, Square};
 
 use crate::scene::Scene;
-use crate::sim::controller::Target;
 use crate::sim::hand::HandJob;
-use crate::sim::{frames, World};
+use crate::sim::{frames, scripted, World};
 
 /// Everything `bench` measures.
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchReport {
-    /// Simulated seconds per wall second while 32 pieces stand, the arm sweeps
-    /// and the hand plays a pick-and-place (one core).
+    /// Simulated seconds per wall second while 32 pieces stand, the arm plays a
+    /// scripted pick-and-place and the hand moves a pawn (one core).
     pub physics_realtime_factor: f64,
     /// Mean wall time of one physics step in that workload, microseconds.
     pub physics_us_per_step: f64,
@@ -35,54 +34,47 @@ pub fn run(scene: &Scene) -> Result<BenchReport, String> {
     })
 }
 
-/// The physics workload: scripted arm sweeps over the board while the hand
-/// moves e2→e4 and back, repeated; returns (realtime factor, µs/step, sim s).
+/// The physics workload: the arm picks the e7 pawn and sets it on e5 and back
+/// (ground-truth scripted poses) while the hand moves e2→e4 and back; returns
+/// (realtime factor, µs/step, sim seconds).
 fn physics(scene: &Scene) -> Result<(f64, f64, f64), String> {
     let mut world = World::new(scene, &Board::default(), scene.seed);
     world.settle(1.0);
     let start_ticks = world.clock.ticks();
     let t0 = Instant::now();
-    let sweeps: [[f64; 5]; 4] = [
-        [600.0, -300.0, 200.0, 700.0, -1200.0],
-        [-600.0, 300.0, -200.0, 700.0, 600.0],
-        [200.0, -700.0, 500.0, 700.0, -1200.0],
-        [0.0, 0.0, 0.0, 700.0, 0.0],
-    ];
-    let e2 = frames::square_center_mm(scene, 4, 1);
-    let e4 = frames::square_center_mm(scene, 4, 3);
-    for round in 0..3 {
-        let (from, to) = if round % 2 == 0 {
-            (Square::E2, e4)
+    let sq = |f: u8, r: u8| frames::square_center_mm(scene, f, r);
+    for round in 0..2 {
+        let (hand_from, hand_to) = if round == 0 {
+            (Square::E2, sq(4, 3))
         } else {
-            (Square::E4, e2)
+            (Square::E4, sq(4, 1))
+        };
+        let (arm_from, arm_to) = if round == 0 {
+            (sq(4, 6), sq(4, 4))
+        } else {
+            (sq(4, 4), sq(4, 6))
         };
         let piece = world
-            .piece_on(from)
-            .ok_or_else(|| format!("bench: no piece on {from} in round {round}"))?;
+            .piece_on(hand_from)
+            .ok_or_else(|| format!("bench: no piece on {hand_from} in round {round}"))?;
         world.hand.push(HandJob::Transfer {
             piece,
-            to_mm: to,
+            to_mm: hand_to,
             scatter: true,
         });
-        for s in &sweeps {
-            let targets: Vec<Target> = s
-                .iter()
-                .enumerate()
-                .map(|(channel, u)| Target { channel, units: *u })
-                .collect();
-            world.arm.controller.start_move(&targets);
-            while world.arm.is_moving() {
-                world.step();
-            }
-        }
+        scripted::pick_and_place(&mut world, Role::Pawn, arm_from, arm_to)
+            .map_err(|e| e.to_string())?;
         world.run_hand(30.0);
     }
     let wall = t0.elapsed().as_secs_f64();
     let steps = world.clock.ticks() - start_ticks;
     let sim_s = steps as f64 * world.clock.step_s();
     world.settle(2.0);
-    if world.piece_on(Square::E4).is_none() {
-        return Err("bench: the pawn did not arrive on e4".into());
+    if world.true_board() != Board::default() {
+        return Err(format!(
+            "bench: pieces did not return home: {}",
+            world.true_board()
+        ));
     }
     Ok((sim_s / wall, wall * 1e6 / steps as f64, sim_s))
 }

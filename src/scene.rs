@@ -733,10 +733,10 @@ impl Scene {
                     .sqrt();
                 if d < widest + 2.0 {
                     v.fail(
-                        &all[i].0,
+                        &all[j].0,
                         format!(
                             "only {d:.1} mm from {}: pieces {widest} mm wide would overlap",
-                            all[j].0
+                            all[i].0
                         ),
                     );
                 }
@@ -768,6 +768,29 @@ impl Scene {
                     ),
                 );
             }
+        }
+        let (lo, hi) = (
+            -self.board.frame_width_mm,
+            8.0 * self.board.square_mm + self.board.frame_width_mm,
+        );
+        let r = a.segment_width_mm / 2.0;
+        if a.base_mm.iter().all(|c| *c + r > lo && *c - r < hi) {
+            v.fail(
+                "arm.base_mm",
+                format!("the base at {:?} mm overlaps the board", a.base_mm),
+            );
+        }
+        let hr = &self.hand.rest_mm;
+        if hr[0] > lo
+            && hr[0] < hi
+            && hr[1] > lo
+            && hr[1] < hi
+            && hr[2] < 2.0 * self.pieces.tallest_mm()
+        {
+            v.fail(
+                "hand.rest_mm",
+                "the hand would rest among the pieces on the board".into(),
+            );
         }
         if a.plane_height_mm <= self.pieces.tallest_mm() {
             v.fail(
@@ -1077,6 +1100,22 @@ mod tests {
             "{p:?}"
         );
         assert!(p.iter().any(|p| p.field == "camera.position_mm"), "{p:?}");
+    }
+
+    #[test]
+    fn overlapping_bodies_are_refused() {
+        let mut s = Scene::default_scene();
+        s.arm.base_mm = [120.0, 120.0];
+        s.graveyard.black_reserve_queen_mm = s.graveyard.black.slots_mm()[3];
+        s.hand.rest_mm = [100.0, 100.0, 20.0];
+        let p = s.validate();
+        for f in [
+            "arm.base_mm",
+            "graveyard.black_reserve_queen_mm",
+            "hand.rest_mm",
+        ] {
+            assert!(p.iter().any(|p| p.field == f), "{f}: {p:?}");
+        }
     }
 
     #[test]

@@ -10,6 +10,7 @@ pub mod controller;
 pub mod frames;
 pub mod hand;
 pub mod reach;
+pub mod scripted;
 pub mod servo;
 pub mod world;
 

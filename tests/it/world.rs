@@ -105,8 +105,8 @@ fn centred_grasp_lifts_and_places_the_piece() {
     w.settle(1.0);
     let i = w.piece_on(Square::D7).unwrap();
     let (c, _) = w.piece_pose_mm(i);
-    let open = gripper_units_for_opening(&scene, 30.0);
-    let shut = gripper_units_for_opening(&scene, 12.0);
+    let open = gripper_units_for_opening(&w, 30.0);
+    let shut = gripper_units_for_opening(&w, 12.0);
     let grasp = reach::grasp_height_mm(&scene, Role::Pawn);
     let carry = reach::carry_height_mm(&scene, Role::Pawn);
     arm_to(&mut w, [c[0], c[1]], carry, open);
@@ -135,8 +135,8 @@ fn off_centre_grasp_fails_and_disturbs_instead_of_lifting() {
     w.settle(1.0);
     let i = w.piece_on(Square::D7).unwrap();
     let (c, _) = w.piece_pose_mm(i);
-    let open = gripper_units_for_opening(&scene, 30.0);
-    let shut = gripper_units_for_opening(&scene, 4.0);
+    let open = gripper_units_for_opening(&w, 30.0);
+    let shut = gripper_units_for_opening(&w, 4.0);
     let grasp = reach::grasp_height_mm(&scene, Role::Pawn);
     let carry = reach::carry_height_mm(&scene, Role::Pawn);
     // 11 mm off along the ranks: outside the 5 mm capture radius, inside the fingers' sweep.
