@@ -19,6 +19,11 @@ pub struct BenchReport {
     /// Mean wall time of one physics step in that workload, microseconds.
     pub physics_us_per_step: f64,
     pub physics_sim_seconds: f64,
+    /// Wall time of one 640×480 frame of the start position, render and
+    /// readback and sensor effects included, on `render_adapter`, ms (median of 50).
+    pub render_ms_per_frame: Option<f64>,
+    /// The adapter the camera used, or why there was none.
+    pub render_adapter: String,
 }
 
 /// Runs every benchmark.
@@ -27,10 +32,16 @@ pub struct BenchReport {
 /// A workload whose result is wrong (e.g. the hand failed to move its pawn).
 pub fn run(scene: &Scene) -> Result<BenchReport, String> {
     let (factor, us, sim_s) = physics(scene)?;
+    let (render_ms_per_frame, render_adapter) = match render(scene) {
+        Ok((ms, adapter)) => (Some(ms), adapter),
+        Err(e) => (None, format!("none: {e}")),
+    };
     Ok(BenchReport {
         physics_realtime_factor: factor,
         physics_us_per_step: us,
         physics_sim_seconds: sim_s,
+        render_ms_per_frame,
+        render_adapter,
     })
 }
 
@@ -77,4 +88,31 @@ fn physics(scene: &Scene) -> Result<(f64, f64, f64), String> {
         ));
     }
     Ok((sim_s / wall, wall * 1e6 / steps as f64, sim_s))
+}
+
+/// Median wall time of a 640×480 frame; checks the frame shows the board.
+fn render(scene: &Scene) -> Result<(f64, String), String> {
+    let mut scene = scene.clone();
+    scene.camera.resolution = [640, 480];
+    let mut world = World::new(&scene, &Board::default(), scene.seed);
+    world.settle(1.0);
+    let mut camera = crate::render::Camera::new(&scene, scene.seed).map_err(|e| e.to_string())?;
+    let mut frame = image::RgbImage::new(640, 480);
+    camera
+        .capture_into(&world, &mut frame)
+        .map_err(|e| e.to_string())?; // warm-up
+    let mut times = Vec::with_capacity(50);
+    for _ in 0..50 {
+        let t = Instant::now();
+        camera
+            .capture_into(&world, &mut frame)
+            .map_err(|e| e.to_string())?;
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    times.sort_by(f64::total_cmp);
+    let centre = frame.get_pixel(320, 240).0;
+    if centre.iter().all(|c| *c < 5) {
+        return Err("the frame is black".into());
+    }
+    Ok((times[times.len() / 2], camera.adapter_name()))
 }

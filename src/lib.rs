@@ -14,6 +14,7 @@
 //! See `ARCHITECTURE.md` for the module map and the data flow.
 
 pub mod bench;
+pub mod render;
 pub mod robot;
 pub mod scene;
 pub mod sim;

@@ -26,6 +26,20 @@ enum Command {
         #[arg(long, default_value = marineblue::scene::DEFAULT_SCENE_PATH)]
         scene: PathBuf,
     },
+    /// Render one overhead-camera frame of a position.
+    Render {
+        #[arg(long, default_value = marineblue::scene::DEFAULT_SCENE_PATH)]
+        scene: PathBuf,
+        /// Position to set up (FEN; the board field is enough). Default: the start.
+        #[arg(long)]
+        fen: Option<String>,
+        /// Seed of the frame's randomisation (default: the scene's).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Where to write the PNG.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Scene files.
     Scene {
         #[command(subcommand)]
@@ -70,6 +84,14 @@ fn load_scene(path: &Path) -> Result<Scene, SceneError> {
     Scene::load(path)
 }
 
+/// A board from a full FEN or just its board field.
+fn parse_board(fen: &str) -> anyhow::Result<shakmaty::Board> {
+    let field = fen.split_whitespace().next().unwrap_or("");
+    field
+        .parse::<shakmaty::Board>()
+        .map_err(|e| anyhow::anyhow!("--fen {fen:?}: not a FEN board: {e}"))
+}
+
 fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Play { scene } => {
@@ -79,6 +101,34 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                  What works now: `marineblue scene check`, `marineblue bench`."
             );
             Ok(ExitCode::from(3))
+        }
+        Command::Render {
+            scene,
+            fen,
+            seed,
+            out,
+        } => {
+            let scene = load_scene(&scene)?;
+            let board = match fen {
+                Some(f) => parse_board(&f)?,
+                None => shakmaty::Board::default(),
+            };
+            let seed = seed.unwrap_or(scene.seed);
+            let mut world = marineblue::sim::World::new(&scene, &board, seed);
+            world.settle(2.0);
+            let mut camera = marineblue::render::Camera::new(&scene, seed)?;
+            let frame = camera.capture(&world)?;
+            frame
+                .save(&out)
+                .with_context(|| format!("cannot write {}", out.display()))?;
+            eprintln!(
+                "{}: {}×{} frame on {}",
+                out.display(),
+                frame.width(),
+                frame.height(),
+                camera.adapter_name()
+            );
+            Ok(ExitCode::SUCCESS)
         }
         Command::Scene {
             command: SceneCommand::Check { path, json },
@@ -113,6 +163,13 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     report.physics_realtime_factor
                 );
                 println!("physics_us_per_step      {:.1}", report.physics_us_per_step);
+                match report.render_ms_per_frame {
+                    Some(ms) => println!(
+                        "render_ms_per_frame      {ms:.2}  ({})",
+                        report.render_adapter
+                    ),
+                    None => println!("render_ms_per_frame      -  ({})", report.render_adapter),
+                }
             }
             Ok(ExitCode::SUCCESS)
         }

@@ -246,6 +246,10 @@ pub struct Arm {
     pub carry_clearance_mm: f64,
     pub rgb: Rgb,
     pub gripper: Gripper,
+    /// Where servos 1..5 stand when the twin starts (the arm was left parked),
+    /// Robix units. Default: all at 0 (mid-range).
+    #[serde(default)]
+    pub start_units: [f64; 5],
     /// Servos 1..5 in order: base, shoulder, wrist, tilt, gripper.
     pub servos: Vec<Servo>,
 }
@@ -366,13 +370,13 @@ pub struct Camera {
     pub resolution: [u32; 2],
     /// Vertical field of view, degrees.
     pub vertical_fov_deg: f64,
-    /// Supersampling factor per axis (anti-aliasing), 1..4.
-    #[serde(default = "default_supersample")]
-    pub supersample: u32,
+    /// Multisample anti-aliasing samples per pixel: 1 (off) or 4. Default 4.
+    #[serde(default = "default_msaa")]
+    pub msaa_samples: u32,
 }
 
-fn default_supersample() -> u32 {
-    2
+fn default_msaa() -> u32 {
+    4
 }
 
 /// Lights: one directional light plus ambient.
@@ -823,6 +827,14 @@ impl Scene {
                 ),
             );
         }
+        for (i, (u, s)) in a.start_units.iter().zip(&a.servos).enumerate() {
+            if !(u.is_finite() && *u >= s.min_units as f64 && *u <= s.max_units as f64) {
+                v.fail(
+                    &format!("arm.start_units[{i}]"),
+                    format!("{u} is outside servo {}'s limits", i + 1),
+                );
+            }
+        }
         for (i, s) in a.servos.iter().enumerate() {
             let f = |name: &str| format!("arm.servos[{i}].{name}");
             if s.id as usize != i + 1 {
@@ -903,8 +915,11 @@ impl Scene {
             );
         }
         v.range("camera.vertical_fov_deg", c.vertical_fov_deg, 1.0, 120.0);
-        if !(1..=4).contains(&c.supersample) {
-            v.fail("camera.supersample", "must be 1..4".into());
+        if c.msaa_samples != 1 && c.msaa_samples != 4 {
+            v.fail(
+                "camera.msaa_samples",
+                format!("must be 1 or 4, got {}", c.msaa_samples),
+            );
         }
     }
 

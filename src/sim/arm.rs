@@ -150,14 +150,15 @@ fn part_half_extents(g: &ArmGeometry) -> [[f64; 3]; 8] {
 }
 
 impl SimArm {
-    /// Builds the arm's bodies in `world`, every servo at 0 units.
+    /// Builds the arm's bodies in `world`, the servos at the scene's start units.
     pub fn new(scene: &Scene, world: &mut PhysicsWorld) -> SimArm {
         let geometry = ArmGeometry::from_scene(scene);
         let servos: Vec<ServoModel> = scene
             .arm
             .servos
             .iter()
-            .map(|s| ServoModel::new(s, 0.0))
+            .zip(scene.arm.start_units)
+            .map(|(s, u)| ServoModel::new(s, u))
             .collect();
         let mut controller = ControllerBox::new(CHANNELS, CONTROLLER_FRAME_S);
         for (i, s) in scene.arm.servos.iter().enumerate() {
@@ -165,6 +166,7 @@ impl SimArm {
                 p.minpos = s.min_units as f64;
                 p.maxpos = s.max_units as f64;
             }
+            controller.set_position(i, scene.arm.start_units[i]);
         }
         let halves = part_half_extents(&geometry);
         let bodies = halves.map(|h| {

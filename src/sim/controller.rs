@@ -162,6 +162,14 @@ impl ControllerBox {
         self.channels.get_mut(channel).map(|c| &mut c.params)
     }
 
+    /// Power-on state of a channel: its set-point is `units`, nothing moving.
+    pub fn set_position(&mut self, channel: usize, units: f64) {
+        if let Some(c) = self.channels.get_mut(channel) {
+            c.position = units;
+            c.profile = None;
+        }
+    }
+
     /// Set-point being sent to a channel now, units.
     pub fn position(&self, channel: usize) -> f64 {
         self.channels.get(channel).map_or(0.0, |c| c.position)

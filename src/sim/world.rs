@@ -442,22 +442,8 @@ impl World {
             )),
             rgb: b.table_rgb,
         });
-        let (gmin, gmax) = graveyard_bounds(s);
-        out.push(Visual {
-            shape: VisualShape::Cuboid {
-                half: Vector::new(
-                    m((gmax[0] - gmin[0]) / 2.0),
-                    m((gmax[1] - gmin[1]) / 2.0),
-                    m(b.thickness_mm / 2.0),
-                ),
-            },
-            pose: Pose::from_translation(Vector::new(
-                m((gmin[0] + gmax[0]) / 2.0),
-                m((gmin[1] + gmax[1]) / 2.0),
-                -m(b.thickness_mm / 2.0) - 0.0002,
-            )),
-            rgb: b.table_rgb,
-        });
+        // The graveyard mat is level with the board in the table's colour: the
+        // camera sees it as table, so it is not drawn (no overdraw).
         let half = c_board + b.frame_width_mm;
         out.push(Visual {
             shape: VisualShape::Cuboid {

@@ -1,0 +1,393 @@
+//! The wgpu side of the camera: device, pipeline, buffers and targets, all
+//! created once; each frame only writes the instance and uniform buffers,
+//! draws, and reads the resolved image back.
+
+use bytemuck::{Pod, Zeroable};
+use wgpu::util::DeviceExt;
+
+use super::mesh::{self, Vertex};
+use super::RenderError;
+
+const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
+const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+/// Instance capacity per mesh (the default scene draws ≈ 80 boxes and 34 cylinders).
+pub const MAX_INSTANCES: usize = 512;
+
+/// Per-instance data: model matrix (mm), albedo, scale.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct Instance {
+    pub model: [[f32; 4]; 4],
+    pub color: [f32; 4],
+    pub scale: [f32; 4],
+}
+
+/// Per-frame uniforms.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct FrameUniform {
+    pub view_proj: [[f32; 4]; 4],
+    pub light: [f32; 4],
+    pub tint: [f32; 4],
+}
+
+/// GPU objects of the camera.
+pub struct Gpu {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    pub adapter_info: wgpu::AdapterInfo,
+    pipeline: wgpu::RenderPipeline,
+    uniform: wgpu::Buffer,
+    bind_group: wgpu::BindGroup,
+    cube: (wgpu::Buffer, u32),
+    cylinder: (wgpu::Buffer, u32),
+    cube_instances: wgpu::Buffer,
+    cylinder_instances: wgpu::Buffer,
+    msaa_view: Option<wgpu::TextureView>,
+    resolve: wgpu::Texture,
+    resolve_view: wgpu::TextureView,
+    depth_view: wgpu::TextureView,
+    readback: wgpu::Buffer,
+    width: u32,
+    height: u32,
+    padded_row: u32,
+}
+
+/// The adapter: `WGPU_BACKEND` / `WGPU_ADAPTER_NAME` when set; otherwise the
+/// primary backends (Vulkan, Metal, DX12) first and GL only when they offer none.
+fn open_adapter() -> Result<wgpu::Adapter, RenderError> {
+    let explicit = std::env::var_os("WGPU_BACKEND").is_some();
+    let attempts: &[Option<wgpu::Backends>] = if explicit {
+        &[None]
+    } else {
+        &[Some(wgpu::Backends::PRIMARY), Some(wgpu::Backends::GL)]
+    };
+    let mut last = String::from("no backend tried");
+    for backends in attempts {
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+        if let Some(b) = backends {
+            desc.backends = *b;
+        }
+        let instance = wgpu::Instance::new(desc);
+        match pollster::block_on(wgpu::util::initialize_adapter_from_env_or_default(
+            &instance, None,
+        )) {
+            Ok(a) => return Ok(a),
+            Err(e) => last = e.to_string(),
+        }
+    }
+    Err(RenderError::NoAdapter(last))
+}
+
+impl Gpu {
+    /// Opens an adapter (honouring `WGPU_BACKEND`, `WGPU_ADAPTER_NAME`) and builds everything.
+    pub fn new(width: u32, height: u32, samples: u32) -> Result<Gpu, RenderError> {
+        let adapter = open_adapter()?;
+        let adapter_info = adapter.get_info();
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("marineblue camera"),
+            required_features: wgpu::Features::empty(),
+            required_limits: wgpu::Limits::downlevel_defaults().using_resolution(adapter.limits()),
+            experimental_features: wgpu::ExperimentalFeatures::disabled(),
+            memory_hints: wgpu::MemoryHints::MemoryUsage,
+            trace: wgpu::Trace::Off,
+        }))
+        .map_err(|e| RenderError::Device(e.to_string()))?;
+
+        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("scene.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(
+                include_str!("../../assets/shaders/scene.wgsl").into(),
+            ),
+        });
+        let uniform = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("frame uniform"),
+            size: std::mem::size_of::<FrameUniform>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let bgl = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("frame"),
+            entries: &[wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Uniform,
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            }],
+        });
+        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("frame"),
+            layout: &bgl,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: uniform.as_entire_binding(),
+            }],
+        });
+        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("scene"),
+            bind_group_layouts: &[Some(&bgl)],
+            immediate_size: 0,
+        });
+        let vertex_attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
+        let instance_attrs = wgpu::vertex_attr_array![2 => Float32x4, 3 => Float32x4, 4 => Float32x4, 5 => Float32x4, 6 => Float32x4, 7 => Float32x4];
+        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("scene"),
+            layout: Some(&layout),
+            vertex: wgpu::VertexState {
+                module: &shader,
+                entry_point: Some("vs_main"),
+                compilation_options: Default::default(),
+                buffers: &[
+                    Some(wgpu::VertexBufferLayout {
+                        array_stride: std::mem::size_of::<Vertex>() as u64,
+                        step_mode: wgpu::VertexStepMode::Vertex,
+                        attributes: &vertex_attrs,
+                    }),
+                    Some(wgpu::VertexBufferLayout {
+                        array_stride: std::mem::size_of::<Instance>() as u64,
+                        step_mode: wgpu::VertexStepMode::Instance,
+                        attributes: &instance_attrs,
+                    }),
+                ],
+            },
+            primitive: wgpu::PrimitiveState {
+                cull_mode: None,
+                ..Default::default()
+            },
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::Less),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: wgpu::MultisampleState {
+                count: samples,
+                ..Default::default()
+            },
+            fragment: Some(wgpu::FragmentState {
+                module: &shader,
+                entry_point: Some("fs_main"),
+                compilation_options: Default::default(),
+                targets: &[Some(wgpu::ColorTargetState {
+                    format: COLOR_FORMAT,
+                    blend: None,
+                    write_mask: wgpu::ColorWrites::ALL,
+                })],
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        let mesh_buffer = |label: &str, v: &[Vertex]| {
+            (
+                device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some(label),
+                    contents: bytemuck::cast_slice(v),
+                    usage: wgpu::BufferUsages::VERTEX,
+                }),
+                v.len() as u32,
+            )
+        };
+        let cube = mesh_buffer("cube", &mesh::cube());
+        let cylinder = mesh_buffer("cylinder", &mesh::cylinder());
+        let instances = |label: &str| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: (MAX_INSTANCES * std::mem::size_of::<Instance>()) as u64,
+                usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            })
+        };
+        let cube_instances = instances("cube instances");
+        let cylinder_instances = instances("cylinder instances");
+        let size = wgpu::Extent3d {
+            width,
+            height,
+            depth_or_array_layers: 1,
+        };
+        let texture = |label: &str, format, samples, usage| {
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size,
+                mip_level_count: 1,
+                sample_count: samples,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        let resolve = texture(
+            "frame",
+            COLOR_FORMAT,
+            1,
+            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+        );
+        let resolve_view = resolve.create_view(&Default::default());
+        let msaa_view = (samples > 1).then(|| {
+            texture(
+                "frame msaa",
+                COLOR_FORMAT,
+                samples,
+                wgpu::TextureUsages::RENDER_ATTACHMENT,
+            )
+            .create_view(&Default::default())
+        });
+        let depth_view = texture(
+            "depth",
+            DEPTH_FORMAT,
+            samples,
+            wgpu::TextureUsages::RENDER_ATTACHMENT,
+        )
+        .create_view(&Default::default());
+        let padded_row = (width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
+            * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let readback = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: padded_row as u64 * height as u64,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        Ok(Gpu {
+            device,
+            queue,
+            adapter_info,
+            pipeline,
+            uniform,
+            bind_group,
+            cube,
+            cylinder,
+            cube_instances,
+            cylinder_instances,
+            msaa_view,
+            resolve,
+            resolve_view,
+            depth_view,
+            readback,
+            width,
+            height,
+            padded_row,
+        })
+    }
+
+    /// Draws the instances and writes the RGB image into `rgb` (width × height × 3).
+    pub fn draw(
+        &mut self,
+        uniform: &FrameUniform,
+        cubes: &[Instance],
+        cylinders: &[Instance],
+        background: [f64; 3],
+        rgb: &mut [u8],
+    ) -> Result<(), RenderError> {
+        if cubes.len() > MAX_INSTANCES || cylinders.len() > MAX_INSTANCES {
+            return Err(RenderError::TooManyObjects(
+                cubes.len().max(cylinders.len()),
+            ));
+        }
+        self.queue
+            .write_buffer(&self.uniform, 0, bytemuck::bytes_of(uniform));
+        self.queue
+            .write_buffer(&self.cube_instances, 0, bytemuck::cast_slice(cubes));
+        self.queue
+            .write_buffer(&self.cylinder_instances, 0, bytemuck::cast_slice(cylinders));
+        let mut enc = self.device.create_command_encoder(&Default::default());
+        {
+            let (view, resolve_target) = match &self.msaa_view {
+                Some(msaa) => (msaa, Some(&self.resolve_view)),
+                None => (&self.resolve_view, None),
+            };
+            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("scene"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view,
+                    depth_slice: None,
+                    resolve_target,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color {
+                            r: background[0],
+                            g: background[1],
+                            b: background[2],
+                            a: 1.0,
+                        }),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &self.depth_view,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Discard,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&self.pipeline);
+            pass.set_bind_group(0, &self.bind_group, &[]);
+            // Pieces first: they are nearest the camera.
+            pass.set_vertex_buffer(0, self.cylinder.0.slice(..));
+            pass.set_vertex_buffer(1, self.cylinder_instances.slice(..));
+            pass.draw(0..self.cylinder.1, 0..cylinders.len() as u32);
+            pass.set_vertex_buffer(0, self.cube.0.slice(..));
+            pass.set_vertex_buffer(1, self.cube_instances.slice(..));
+            pass.draw(0..self.cube.1, 0..cubes.len() as u32);
+        }
+        enc.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture: &self.resolve,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &self.readback,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(self.padded_row),
+                    rows_per_image: Some(self.height),
+                },
+            },
+            wgpu::Extent3d {
+                width: self.width,
+                height: self.height,
+                depth_or_array_layers: 1,
+            },
+        );
+        self.queue.submit([enc.finish()]);
+        let slice = self.readback.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| RenderError::Device(e.to_string()))?;
+        rx.recv()
+            .map_err(|e| RenderError::Device(e.to_string()))?
+            .map_err(|e| RenderError::Device(e.to_string()))?;
+        {
+            let data = slice
+                .get_mapped_range()
+                .map_err(|e| RenderError::Device(e.to_string()))?;
+            let w = self.width as usize;
+            for (y, row) in data
+                .chunks_exact(self.padded_row as usize)
+                .take(self.height as usize)
+                .enumerate()
+            {
+                let out = &mut rgb[y * w * 3..(y + 1) * w * 3];
+                for (o, px) in out.chunks_exact_mut(3).zip(row.chunks_exact(4)) {
+                    o.copy_from_slice(&px[..3]);
+                }
+            }
+        }
+        self.readback.unmap();
+        Ok(())
+    }
+}

@@ -1,0 +1,263 @@
+//! The overhead camera: an offscreen wgpu renderer of the twin, in
+//! single-frame mode (a frame is rendered only when one is taken).
+//!
+//! It picks whatever adapter wgpu finds — a real GPU, or Mesa's software
+//! rasterizers (Vulkan lavapipe, GL llvmpipe) — honouring `WGPU_BACKEND`.
+//! GPU objects are created once; a frame writes two instance buffers and a
+//! uniform, draws, resolves the 4× MSAA target and reads it back. Seeded
+//! realism (light, exposure, white balance, pose jitter, lens distortion,
+//! blur, sensor noise) comes from the scene's `randomization` table; each
+//! frame's randomness derives from (seed, frame index) only, so runs repeat.
+//!
+//! ```no_run
+//! use marineblue::{render::Camera, scene::Scene, sim::World};
+//! let scene = Scene::default_scene();
+//! let world = World::new(&scene, &shakmaty::Board::default(), 1);
+//! let mut camera = Camera::new(&scene, 1)?;
+//! let frame = camera.capture(&world)?;
+//! assert_eq!(frame.dimensions(), (640, 480));
+//! # Ok::<(), marineblue::render::RenderError>(())
+//! ```
+
+pub mod camera;
+mod gpu;
+pub mod mesh;
+mod post;
+
+use image::RgbImage;
+use nalgebra::{Matrix4, Quaternion, Translation3, UnitQuaternion};
+use rand::{Rng, SeedableRng};
+use rand_pcg::Pcg64;
+
+pub use camera::CameraModel;
+use gpu::{FrameUniform, Gpu, Instance};
+
+use crate::scene::{Camera as CameraSpec, Lights, Randomization, Scene};
+use crate::sim::world::{Visual, VisualShape};
+use crate::sim::World;
+
+/// Why a frame could not be taken.
+#[derive(Debug, thiserror::Error)]
+pub enum RenderError {
+    #[error(
+        "no graphics adapter found ({0}). Install a GPU driver, or Mesa's software rasterizer: \
+         `apt-get install mesa-vulkan-drivers libvulkan1` (Vulkan lavapipe); \
+         WGPU_BACKEND=vulkan|gl picks a backend"
+    )]
+    NoAdapter(String),
+    #[error("graphics device error: {0}")]
+    Device(String),
+    #[error("{0} objects in one frame exceed the camera's capacity of {max}", max = gpu::MAX_INSTANCES)]
+    TooManyObjects(usize),
+}
+
+/// The overhead camera.
+pub struct Camera {
+    gpu: Gpu,
+    spec: CameraSpec,
+    lights: Lights,
+    randomization: Randomization,
+    seed: u64,
+    frames_taken: u64,
+    visuals: Vec<Visual>,
+    cubes: Vec<Instance>,
+    cylinders: Vec<Instance>,
+    post: post::PostProcess,
+}
+
+/// The per-frame random draws.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrameDraws {
+    pub light_gain: f64,
+    pub exposure: f64,
+    pub white_balance: [f64; 3],
+    pub jitter_mm: [f64; 3],
+    pub jitter_rad: [f64; 3],
+    pub noise_seed: u64,
+}
+
+impl Camera {
+    /// Opens the adapter and builds the GPU objects for the scene's camera.
+    ///
+    /// # Errors
+    /// No adapter, or the device refused the pipeline.
+    pub fn new(scene: &Scene, seed: u64) -> Result<Camera, RenderError> {
+        let [w, h] = scene.camera.resolution;
+        let gpu = Gpu::new(w, h, scene.camera.msaa_samples)?;
+        Ok(Camera {
+            gpu,
+            spec: scene.camera.clone(),
+            lights: scene.lights.clone(),
+            randomization: scene.randomization.clone(),
+            seed,
+            frames_taken: 0,
+            visuals: Vec::with_capacity(256),
+            cubes: Vec::with_capacity(gpu::MAX_INSTANCES),
+            cylinders: Vec::with_capacity(gpu::MAX_INSTANCES),
+            post: post::PostProcess::new(w, h, &scene.randomization),
+        })
+    }
+
+    /// The adapter in use, e.g. "llvmpipe (LLVM 15.0.6, 256 bits) (Vulkan)".
+    pub fn adapter_name(&self) -> String {
+        let i = &self.gpu.adapter_info;
+        format!("{} ({:?})", i.name, i.backend)
+    }
+
+    /// Frames taken so far.
+    pub fn frames_taken(&self) -> u64 {
+        self.frames_taken
+    }
+
+    /// The random draws of frame `index` (a pure function of seed and index).
+    pub fn draws(&self, index: u64) -> FrameDraws {
+        let r = &self.randomization;
+        let mut rng = Pcg64::seed_from_u64(self.seed ^ index.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        let mut sym = |a: f64| {
+            if a > 0.0 {
+                rng.random_range(-a..=a)
+            } else {
+                0.0
+            }
+        };
+        let light_gain = 1.0 + sym(r.light_intensity);
+        let exposure = 1.0 + sym(r.exposure);
+        let white_balance = [
+            1.0 + sym(r.white_balance),
+            1.0 + sym(r.white_balance),
+            1.0 + sym(r.white_balance),
+        ];
+        let j = r.camera_jitter_mm;
+        let jitter_mm = [sym(j), sym(j), sym(j)];
+        let jd = r.camera_jitter_deg.to_radians();
+        let jitter_rad = [sym(jd), sym(jd), sym(jd)];
+        let noise_seed = rng.random();
+        FrameDraws {
+            light_gain,
+            exposure,
+            white_balance,
+            jitter_mm,
+            jitter_rad,
+            noise_seed,
+        }
+    }
+
+    /// The camera model of frame `index` (its jittered pose).
+    pub fn model_for_frame(&self, index: u64) -> CameraModel {
+        let d = self.draws(index);
+        CameraModel::new(&self.spec, d.jitter_mm, d.jitter_rad)
+    }
+
+    /// Takes the next frame of the world.
+    ///
+    /// # Errors
+    /// A device failure.
+    pub fn capture(&mut self, world: &World) -> Result<RgbImage, RenderError> {
+        let mut img = RgbImage::new(self.spec.resolution[0], self.spec.resolution[1]);
+        self.capture_into(world, &mut img)?;
+        Ok(img)
+    }
+
+    /// Takes the next frame into a reused image of the camera's size.
+    ///
+    /// # Errors
+    /// A device failure.
+    pub fn capture_into(&mut self, world: &World, out: &mut RgbImage) -> Result<(), RenderError> {
+        let index = self.frames_taken;
+        self.frames_taken += 1;
+        let mut visuals = std::mem::take(&mut self.visuals);
+        world.visuals_into(&mut visuals);
+        let r = self.render_visuals(&visuals, index, out);
+        self.visuals = visuals;
+        r
+    }
+
+    /// Renders a list of visuals as frame `index`.
+    pub fn render_visuals(
+        &mut self,
+        visuals: &[Visual],
+        index: u64,
+        out: &mut RgbImage,
+    ) -> Result<(), RenderError> {
+        let d = self.draws(index);
+        let model = CameraModel::new(&self.spec, d.jitter_mm, d.jitter_rad);
+        self.cubes.clear();
+        self.cylinders.clear();
+        // Front to back (last visuals are nearest: hand, arm, pieces, squares,
+        // board, table), so early depth rejection saves most of the overdraw.
+        for v in visuals.iter().rev() {
+            let (scale, list) = match v.shape {
+                VisualShape::Cuboid { half } => ([half.x, half.y, half.z], &mut self.cubes),
+                VisualShape::Cylinder {
+                    radius,
+                    half_height,
+                } => ([radius, radius, half_height], &mut self.cylinders),
+            };
+            let t = v.pose.translation;
+            let q = v.pose.rotation;
+            let iso = nalgebra::Isometry3::from_parts(
+                Translation3::new(t.x as f64 * 1e3, t.y as f64 * 1e3, t.z as f64 * 1e3),
+                UnitQuaternion::from_quaternion(Quaternion::new(
+                    q.w as f64, q.x as f64, q.y as f64, q.z as f64,
+                )),
+            );
+            let s_mm = scale.map(|s| s as f64 * 1e3);
+            let m = iso.to_homogeneous()
+                * Matrix4::new_nonuniform_scaling(&nalgebra::Vector3::new(
+                    s_mm[0], s_mm[1], s_mm[2],
+                ));
+            list.push(Instance {
+                model: to_cols(&m),
+                color: [
+                    v.rgb[0] as f32 / 255.0,
+                    v.rgb[1] as f32 / 255.0,
+                    v.rgb[2] as f32 / 255.0,
+                    1.0,
+                ],
+                scale: [s_mm[0] as f32, s_mm[1] as f32, s_mm[2] as f32, 0.0],
+            });
+        }
+        let l = &self.lights;
+        let dir =
+            nalgebra::Vector3::new(l.direction[0], l.direction[1], l.direction[2]).normalize();
+        let gain = d.light_gain * d.exposure;
+        let uniform = FrameUniform {
+            view_proj: to_cols(&model.clip_from_board()),
+            light: [
+                dir.x as f32,
+                dir.y as f32,
+                dir.z as f32,
+                (l.intensity * d.light_gain) as f32,
+            ],
+            tint: [
+                (l.color[0] * d.exposure * d.white_balance[0]) as f32,
+                (l.color[1] * d.exposure * d.white_balance[1]) as f32,
+                (l.color[2] * d.exposure * d.white_balance[2]) as f32,
+                (l.ambient * gain / d.exposure) as f32,
+            ],
+        };
+        let (w, h) = (self.spec.resolution[0], self.spec.resolution[1]);
+        if out.dimensions() != (w, h) {
+            *out = RgbImage::new(w, h);
+        }
+        self.gpu.draw(
+            &uniform,
+            &self.cubes,
+            &self.cylinders,
+            [0.0; 3],
+            out.as_mut(),
+        )?;
+        self.post.apply(out.as_mut(), d.noise_seed);
+        Ok(())
+    }
+}
+
+fn to_cols(m: &Matrix4<f64>) -> [[f32; 4]; 4] {
+    let mut out = [[0.0f32; 4]; 4];
+    for (c, col) in out.iter_mut().enumerate() {
+        for (r, v) in col.iter_mut().enumerate() {
+            *v = m[(r, c)] as f32;
+        }
+    }
+    out
+}

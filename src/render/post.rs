@@ -1,0 +1,150 @@
+//! What the sensor and lens add after the render: radial distortion, blur and
+//! noise. Buffers and lookup tables are made once; a frame allocates nothing.
+
+use crate::scene::Randomization;
+
+pub struct PostProcess {
+    width: usize,
+    height: usize,
+    noise_sigma: f64,
+    /// For each output pixel, the source pixel (x, y) of the distorted lens.
+    distortion: Option<Vec<[f32; 2]>>,
+    /// Gaussian noise samples of the scene's sigma, in 8-bit levels, read at a
+    /// per-frame offset and stride.
+    noise_table: Vec<i16>,
+    /// Normalised 1-D Gaussian kernel.
+    kernel: Vec<f32>,
+    scratch: Vec<u8>,
+}
+
+impl PostProcess {
+    pub fn new(width: u32, height: u32, r: &Randomization) -> PostProcess {
+        let (w, h) = (width as usize, height as usize);
+        let distortion = (r.lens_k1 != 0.0).then(|| {
+            let (cx, cy) = (w as f64 / 2.0, h as f64 / 2.0);
+            let norm = cx.hypot(cy);
+            let mut lut = Vec::with_capacity(w * h);
+            for y in 0..h {
+                for x in 0..w {
+                    let (dx, dy) = ((x as f64 + 0.5 - cx) / norm, (y as f64 + 0.5 - cy) / norm);
+                    let f = 1.0 + r.lens_k1 * (dx * dx + dy * dy);
+                    lut.push([
+                        (cx + dx * f * norm - 0.5) as f32,
+                        (cy + dy * f * norm - 0.5) as f32,
+                    ]);
+                }
+            }
+            lut
+        });
+        let kernel = if r.blur_px > 0.0 {
+            let radius = (r.blur_px * 3.0).ceil() as i32;
+            let k: Vec<f32> = (-radius..=radius)
+                .map(|i| (-(i as f64).powi(2) / (2.0 * r.blur_px * r.blur_px)).exp() as f32)
+                .collect();
+            let s: f32 = k.iter().sum();
+            k.into_iter().map(|v| v / s).collect()
+        } else {
+            Vec::new()
+        };
+        PostProcess {
+            width: w,
+            height: h,
+            noise_sigma: r.noise_sigma,
+            distortion,
+            kernel,
+            scratch: vec![0; w * h * 3],
+            noise_table: noise_table(r.noise_sigma),
+        }
+    }
+
+    pub fn apply(&mut self, rgb: &mut [u8], noise_seed: u64) {
+        if let Some(lut) = &self.distortion {
+            self.scratch.copy_from_slice(rgb);
+            let (w, h) = (self.width, self.height);
+            for (i, src) in lut.iter().enumerate() {
+                let (sx, sy) = (
+                    src[0].clamp(0.0, (w - 1) as f32),
+                    src[1].clamp(0.0, (h - 1) as f32),
+                );
+                let (x0, y0) = (sx as usize, sy as usize);
+                let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
+                let (fx, fy) = (sx - x0 as f32, sy - y0 as f32);
+                for c in 0..3 {
+                    let p = |x: usize, y: usize| self.scratch[(y * w + x) * 3 + c] as f32;
+                    let v = p(x0, y0) * (1.0 - fx) * (1.0 - fy)
+                        + p(x1, y0) * fx * (1.0 - fy)
+                        + p(x0, y1) * (1.0 - fx) * fy
+                        + p(x1, y1) * fx * fy;
+                    rgb[i * 3 + c] = v.round() as u8;
+                }
+            }
+        }
+        if !self.kernel.is_empty() {
+            self.blur(rgb);
+        }
+        if self.noise_sigma > 0.0 {
+            // A fixed table of Gaussian samples, read from a per-frame offset with a
+            // per-frame odd stride: a different, deterministic pattern every frame.
+            let table = &self.noise_table;
+            let mask = table.len() - 1;
+            let mut idx = (noise_seed as usize) & mask;
+            let stride = ((noise_seed >> 32) as usize | 1) & mask;
+            for v in rgb.iter_mut() {
+                *v = (*v as i16 + table[idx]).clamp(0, 255) as u8;
+                idx = (idx + stride) & mask;
+            }
+        }
+    }
+
+    fn blur(&mut self, rgb: &mut [u8]) {
+        let (w, h) = (self.width, self.height);
+        let r = (self.kernel.len() / 2) as isize;
+        // Horizontal into scratch, vertical back into rgb.
+        for y in 0..h {
+            for x in 0..w {
+                for c in 0..3 {
+                    let mut acc = 0.0f32;
+                    for (k, wgt) in self.kernel.iter().enumerate() {
+                        let xx = (x as isize + k as isize - r).clamp(0, w as isize - 1) as usize;
+                        acc += wgt * rgb[(y * w + xx) * 3 + c] as f32;
+                    }
+                    self.scratch[(y * w + x) * 3 + c] = acc.round() as u8;
+                }
+            }
+        }
+        for y in 0..h {
+            for x in 0..w {
+                for c in 0..3 {
+                    let mut acc = 0.0f32;
+                    for (k, wgt) in self.kernel.iter().enumerate() {
+                        let yy = (y as isize + k as isize - r).clamp(0, h as isize - 1) as usize;
+                        acc += wgt * self.scratch[(yy * w + x) * 3 + c] as f32;
+                    }
+                    rgb[(y * w + x) * 3 + c] = acc.round() as u8;
+                }
+            }
+        }
+    }
+}
+
+/// 2^16 Gaussian samples of standard deviation `sigma`, rounded to whole
+/// levels, from a fixed seed (Box–Muller).
+fn noise_table(sigma: f64) -> Vec<i16> {
+    let n = 1 << 16;
+    let mut out = Vec::with_capacity(n);
+    let mut state: u64 = 0x2545_F491_4F6C_DD1D;
+    let mut next = || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        ((state >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    };
+    while out.len() < n {
+        let (u1, u2) = (next(), next());
+        let r = (-2.0 * u1.ln()).sqrt();
+        let a = std::f64::consts::TAU * u2;
+        out.push((r * a.cos() * sigma).round().clamp(-255.0, 255.0) as i16);
+        out.push((r * a.sin() * sigma).round().clamp(-255.0, 255.0) as i16);
+    }
+    out
+}
