@@ -15,6 +15,8 @@
 
 pub mod bench;
 pub mod render;
+pub mod rig;
 pub mod robot;
 pub mod scene;
 pub mod sim;
+pub mod vision;

@@ -40,6 +40,33 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Calibrate a module in the twin.
+    Calibrate {
+        #[command(subcommand)]
+        what: CalibrateWhat,
+    },
+    /// Read a camera frame: occupancy, and the move from a previous position.
+    Vision {
+        /// The frame (PNG).
+        frame: PathBuf,
+        /// Calibrate in this scene's twin first (default when no --calibration).
+        #[arg(long, conflicts_with = "calibration")]
+        scene: Option<PathBuf>,
+        /// A vision calibration file (from `calibrate vision`).
+        #[arg(long)]
+        calibration: Option<PathBuf>,
+        /// The position before the frame (FEN): infer the move that was played.
+        #[arg(long)]
+        previous: Option<String>,
+        /// The piece a promoting pawn became (q, r, b, n).
+        #[arg(long, default_value = "q")]
+        promotion: char,
+        /// Write the classification map and the annotated frame here.
+        #[arg(long)]
+        overlay: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
     /// Scene files.
     Scene {
         #[command(subcommand)]
@@ -51,6 +78,19 @@ enum Command {
         scene: PathBuf,
         #[arg(long)]
         json: bool,
+    },
+}
+
+#[derive(Subcommand)]
+enum CalibrateWhat {
+    /// Vision: class colour domains, orientation and thresholds from a frame of the start position.
+    Vision {
+        #[arg(long, default_value = marineblue::scene::DEFAULT_SCENE_PATH)]
+        scene: PathBuf,
+        #[arg(long)]
+        seed: Option<u64>,
+        #[arg(long, default_value = "out/vision.toml")]
+        out: PathBuf,
     },
 }
 
@@ -130,6 +170,43 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             );
             Ok(ExitCode::SUCCESS)
         }
+        Command::Calibrate {
+            what: CalibrateWhat::Vision { scene, seed, out },
+        } => {
+            let scene = load_scene(&scene)?;
+            let cal = marineblue::rig::calibrate_vision(&scene, seed.unwrap_or(scene.seed))?;
+            if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+                std::fs::create_dir_all(dir)
+                    .with_context(|| format!("cannot create {}", dir.display()))?;
+            }
+            cal.save(&out)
+                .with_context(|| format!("cannot write {}", out.display()))?;
+            println!(
+                "{}: {} colour domains, a1 at image corner {}, occupied above {:.2}",
+                out.display(),
+                cal.domains.len(),
+                cal.a1_corner,
+                cal.occupied_threshold
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Vision {
+            frame,
+            scene,
+            calibration,
+            previous,
+            promotion,
+            overlay,
+            json,
+        } => vision_command(
+            frame,
+            scene,
+            calibration,
+            previous,
+            promotion,
+            overlay,
+            json,
+        ),
         Command::Scene {
             command: SceneCommand::Check { path, json },
         } => {
@@ -174,4 +251,96 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
     }
+}
+
+fn vision_command(
+    frame_path: PathBuf,
+    scene: Option<PathBuf>,
+    calibration: Option<PathBuf>,
+    previous: Option<String>,
+    promotion: char,
+    overlay: Option<PathBuf>,
+    json: bool,
+) -> anyhow::Result<ExitCode> {
+    use marineblue::vision::{calibration::VisionCalibration, position, Vision};
+    use shakmaty::Position;
+    let frame = image::open(&frame_path)
+        .with_context(|| format!("cannot read the frame {}", frame_path.display()))?
+        .to_rgb8();
+    let cal = match calibration {
+        Some(p) => VisionCalibration::load(&p)?,
+        None => {
+            let scene = load_scene(
+                &scene.unwrap_or_else(|| PathBuf::from(marineblue::scene::DEFAULT_SCENE_PATH)),
+            )?;
+            marineblue::rig::calibrate_vision(&scene, scene.seed)?
+        }
+    };
+    let frame_ratio = cal.frame_ratio;
+    let mut vision = Vision::new(cal);
+    let reading = vision
+        .analyse(&frame)
+        .with_context(|| frame_path.display().to_string())?;
+    if let Some(dir) = &overlay {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        vision
+            .class_map()
+            .to_image()
+            .save(dir.join("classes.png"))?;
+        marineblue::vision::overlay::annotate(&frame, &reading, frame_ratio)
+            .save(dir.join("grid.png"))?;
+    }
+    let role = shakmaty::Role::from_char(promotion)
+        .filter(|r| !matches!(r, shakmaty::Role::Pawn | shakmaty::Role::King))
+        .ok_or_else(|| anyhow::anyhow!("--promotion {promotion:?}: expected q, r, b or n"))?;
+    let mut board_field = reading.occupancy.field();
+    let mut mv_json = serde_json::Value::Null;
+    let mut verdict = String::from("occupancy read");
+    if let Some(fen) = previous {
+        let pos: shakmaty::Chess = fen
+            .parse::<shakmaty::fen::Fen>()
+            .map_err(|e| anyhow::anyhow!("--previous {fen:?}: {e}"))?
+            .into_position(shakmaty::CastlingMode::Standard)
+            .map_err(|e| anyhow::anyhow!("--previous {fen:?}: {e}"))?;
+        if reading.occluded {
+            verdict = "occluded: something covers the board".into();
+        } else {
+            match position::infer(&pos, &reading.occupancy, role) {
+                position::Inference::Move(m) => {
+                    let uci = m.to_uci(shakmaty::CastlingMode::Standard).to_string();
+                    let after = pos.clone().play(m).map_err(|e| anyhow::anyhow!("{e}"))?;
+                    board_field = after.board().to_string();
+                    verdict = format!("move {uci}");
+                    mv_json = serde_json::Value::String(uci);
+                }
+                position::Inference::NoChange => {
+                    board_field = pos.board().to_string();
+                    verdict = "no change".into();
+                }
+                position::Inference::Ambiguous(ms) => {
+                    verdict = format!("ambiguous: {} moves fit", ms.len())
+                }
+                position::Inference::Illegal { changed_squares } => verdict = format!(
+                    "no legal move explains the change ({changed_squares} squares): redo your move"
+                ),
+            }
+        }
+    }
+    if json {
+        let out = serde_json::json!({
+            "board": board_field,
+            "occupancy": reading.occupancy.rows(),
+            "move": mv_json,
+            "occluded": reading.occluded,
+            "verdict": verdict,
+            "corners": reading.corners.iter().map(|c| [c.x, c.y]).collect::<Vec<_>>(),
+        });
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    } else {
+        for row in reading.occupancy.rows() {
+            println!("{row}");
+        }
+        println!("{verdict}");
+    }
+    Ok(ExitCode::SUCCESS)
 }

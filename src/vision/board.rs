@@ -1,0 +1,455 @@
+//! Layer 2: the board. Finds the dark reference frame's outer corners by
+//! searching from the image extremities (the paper), refines each side by a
+//! line fit, maps board coordinates to pixels by a homography from the four
+//! corners (so rotation and perspective are handled), and reads every
+//! square's occupancy from centre-weighted piece-pixel counts.
+//!
+//! Board coordinates here are in **squares**: the playing area spans 0..8 on
+//! both axes (a1 at the origin corner), the frame's outer edge lies at
+//! −f and 8+f with f = frame width / square size.
+
+use nalgebra::{Matrix3, Point2, SMatrix, SVector, Vector3};
+use serde::{Deserialize, Serialize};
+
+use super::classify::{Class, ClassMap};
+
+/// A projective map from board coordinates (squares) to pixels.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Homography(pub Matrix3<f64>);
+
+impl Homography {
+    /// The homography taking `src[i]` to `dst[i]` (DLT, h33 = 1); `None` if degenerate.
+    pub fn from_points(src: &[Point2<f64>; 4], dst: &[Point2<f64>; 4]) -> Option<Homography> {
+        let mut a = SMatrix::<f64, 8, 8>::zeros();
+        let mut b = SVector::<f64, 8>::zeros();
+        for i in 0..4 {
+            let (x, y) = (src[i].x, src[i].y);
+            let (u, v) = (dst[i].x, dst[i].y);
+            let r = 2 * i;
+            a.set_row(
+                r,
+                &nalgebra::RowSVector::<f64, 8>::from_row_slice(&[
+                    x,
+                    y,
+                    1.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                    -u * x,
+                    -u * y,
+                ]),
+            );
+            a.set_row(
+                r + 1,
+                &nalgebra::RowSVector::<f64, 8>::from_row_slice(&[
+                    0.0,
+                    0.0,
+                    0.0,
+                    x,
+                    y,
+                    1.0,
+                    -v * x,
+                    -v * y,
+                ]),
+            );
+            b[r] = u;
+            b[r + 1] = v;
+        }
+        let h = a.lu().solve(&b)?;
+        if !h.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        Some(Homography(Matrix3::new(
+            h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], 1.0,
+        )))
+    }
+
+    /// Pixel of a board point.
+    #[inline]
+    pub fn apply(&self, p: [f64; 2]) -> [f64; 2] {
+        let v = self.0 * Vector3::new(p[0], p[1], 1.0);
+        [v.x / v.z, v.y / v.z]
+    }
+}
+
+/// Outer corners of the frame in the image: top-left, top-right, bottom-right, bottom-left.
+pub type ImageCorners = [Point2<f64>; 4];
+
+/// Why no board was found.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BoardError {
+    #[error("no board in the frame: fewer than {min} solid dark-frame pixels")]
+    NoFrame { min: usize },
+    #[error("the frame's corners do not form a plausible board (sides {sides:?} px)")]
+    Implausible { sides: [f64; 4] },
+}
+
+/// Finds the frame's outer corners in a class map.
+///
+/// A pixel counts when it and most of its 5×5 neighbourhood are dark-square
+/// class (specks of noise do not). The corners are the extreme such pixels
+/// along the image diagonals, refined by fitting a line to each side's outer
+/// edge and intersecting neighbouring sides.
+///
+/// # Errors
+/// No frame, or a quadrilateral with wildly unequal sides.
+pub fn find_corners(map: &ClassMap, scratch: &mut Vec<u32>) -> Result<ImageCorners, BoardError> {
+    let (w, h) = (map.width as usize, map.height as usize);
+    // Integral image of the dark mask.
+    scratch.clear();
+    scratch.resize((w + 1) * (h + 1), 0);
+    for y in 0..h {
+        let mut row = 0u32;
+        for x in 0..w {
+            row += (map.classes[y * w + x] == Class::DarkSquare as u8) as u32;
+            scratch[(y + 1) * (w + 1) + x + 1] = scratch[y * (w + 1) + x + 1] + row;
+        }
+    }
+    let ii = &*scratch;
+    let solid = |x: usize, y: usize| -> bool {
+        if x < 2 || y < 2 || x + 3 > w || y + 3 > h {
+            return false;
+        }
+        let (x0, y0, x1, y1) = (x - 2, y - 2, x + 3, y + 3);
+        let s = ii[y1 * (w + 1) + x1] + ii[y0 * (w + 1) + x0]
+            - ii[y0 * (w + 1) + x1]
+            - ii[y1 * (w + 1) + x0];
+        s >= 20 && map.classes[y * w + x] == Class::DarkSquare as u8
+    };
+    let mut best = [(i64::MAX, 0usize, 0usize); 4];
+    let mut count = 0usize;
+    for y in 2..h.saturating_sub(2) {
+        for x in 2..w.saturating_sub(2) {
+            if map.classes[y * w + x] != Class::DarkSquare as u8 || !solid(x, y) {
+                continue;
+            }
+            count += 1;
+            let (xi, yi) = (x as i64, y as i64);
+            let keys = [xi + yi, -xi + yi, -xi - yi, xi - yi]; // TL, TR, BR, BL: minimise
+            for (k, key) in keys.iter().enumerate() {
+                if *key < best[k].0 {
+                    best[k] = (*key, x, y);
+                }
+            }
+        }
+    }
+    let min = 200;
+    if count < min {
+        return Err(BoardError::NoFrame { min });
+    }
+    let rough: [Point2<f64>; 4] = best.map(|(_, x, y)| Point2::new(x as f64 + 0.5, y as f64 + 0.5));
+    // Refine: fit a line to each side's outer edge.
+    let mut lines = [(Point2::origin(), nalgebra::Vector2::zeros()); 4];
+    for side in 0..4 {
+        let a = rough[side];
+        let b = rough[(side + 1) % 4];
+        let along = b - a;
+        let len = along.norm();
+        if len < 10.0 {
+            return Err(BoardError::Implausible { sides: [len; 4] });
+        }
+        let t = along / len;
+        // Outward normal (image y down; corners run clockwise on screen).
+        let n = nalgebra::Vector2::new(t.y, -t.x);
+        let mut pts = Vec::with_capacity(len as usize);
+        let samples = (len as usize).min(400);
+        for k in 0..samples {
+            let s = 0.1 + 0.8 * k as f64 / samples as f64;
+            let base = a + along * s;
+            // Walk inward from outside until the first solid dark pixel.
+            let mut found = None;
+            for step in -12..=12 {
+                let p = base - n * step as f64;
+                let (px, py) = (p.x.floor(), p.y.floor());
+                if px < 0.0 || py < 0.0 || px as usize >= w || py as usize >= h {
+                    continue;
+                }
+                if solid(px as usize, py as usize) {
+                    // The first "solid" pixel centre lies 1.5 px inside the edge
+                    // (its 5×5 block needs four dark rows).
+                    found = Some(Point2::new(px + 0.5, py + 0.5) + n * 1.5);
+                    break;
+                }
+            }
+            if let Some(p) = found {
+                pts.push(p);
+            }
+        }
+        if pts.len() < 10 {
+            lines[side] = (a, t);
+            continue;
+        }
+        // Total least squares line through the edge points.
+        let c = pts
+            .iter()
+            .fold(nalgebra::Vector2::zeros(), |acc, p| acc + p.coords)
+            / pts.len() as f64;
+        let mut m = nalgebra::Matrix2::zeros();
+        for p in &pts {
+            let d = p.coords - c;
+            m += d * d.transpose();
+        }
+        let eig = m.symmetric_eigen();
+        let i = if eig.eigenvalues[0] > eig.eigenvalues[1] {
+            0
+        } else {
+            1
+        };
+        let dir = eig.eigenvectors.column(i).into_owned();
+        lines[side] = (Point2::from(c), dir);
+    }
+    let mut corners = rough;
+    for (k, corner) in corners.iter_mut().enumerate() {
+        // Corner k is where side k−1 (ending at k) meets side k (starting at k).
+        let (p1, d1) = lines[(k + 3) % 4];
+        let (p2, d2) = lines[k];
+        let det = d1.x * (-d2.y) - d1.y * (-d2.x);
+        if det.abs() > 1e-9 {
+            let r = p2 - p1;
+            let s = (r.x * (-d2.y) - r.y * (-d2.x)) / det;
+            let q = p1 + d1 * s;
+            if (q - *corner).norm() < 8.0 {
+                *corner = q;
+            }
+        }
+    }
+    let sides: [f64; 4] = [0, 1, 2, 3].map(|i| (corners[(i + 1) % 4] - corners[i]).norm());
+    let (lo, hi) = (
+        sides.iter().cloned().fold(f64::MAX, f64::min),
+        sides.iter().cloned().fold(0.0, f64::max),
+    );
+    if lo < 40.0 || hi / lo > 1.3 {
+        return Err(BoardError::Implausible { sides });
+    }
+    Ok(corners)
+}
+
+/// Which image corner (0 = top-left, clockwise) holds the a1 corner of the board.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Orientation {
+    pub a1_corner: u8,
+}
+
+/// The homography board (squares) → pixels for found corners.
+pub fn board_homography(
+    corners: &ImageCorners,
+    orientation: Orientation,
+    frame_ratio: f64,
+) -> Option<Homography> {
+    let f = frame_ratio;
+    // Board corners clockwise as seen from above, starting at a1: a1, a8, h8, h1.
+    let board = [
+        Point2::new(-f, -f),
+        Point2::new(-f, 8.0 + f),
+        Point2::new(8.0 + f, 8.0 + f),
+        Point2::new(8.0 + f, -f),
+    ];
+    let mut dst = [Point2::origin(); 4];
+    for (i, d) in dst.iter_mut().enumerate() {
+        *d = corners[(orientation.a1_corner as usize + i) % 4];
+    }
+    Homography::from_points(&board, &dst)
+}
+
+/// What a square shows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Cell {
+    Empty,
+    Light,
+    Dark,
+}
+
+impl Cell {
+    pub fn to_char(self) -> char {
+        match self {
+            Cell::Empty => '.',
+            Cell::Light => 'L',
+            Cell::Dark => 'D',
+        }
+    }
+}
+
+/// An 8×8 occupancy grid, indexed `[rank][file]` from rank 1.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Occupancy(pub [[Cell; 8]; 8]);
+
+impl Occupancy {
+    pub fn empty() -> Occupancy {
+        Occupancy([[Cell::Empty; 8]; 8])
+    }
+
+    /// From a chess board: White's pieces are light, Black's dark.
+    pub fn from_board(board: &shakmaty::Board) -> Occupancy {
+        let mut o = Occupancy::empty();
+        for (sq, p) in board.iter() {
+            o.0[u8::from(sq.rank()) as usize][u8::from(sq.file()) as usize] =
+                if p.color == shakmaty::Color::White {
+                    Cell::Light
+                } else {
+                    Cell::Dark
+                };
+        }
+        o
+    }
+
+    /// Rows from rank 8 to rank 1, files a→h, as `.`/`L`/`D` strings.
+    pub fn rows(&self) -> Vec<String> {
+        (0..8)
+            .rev()
+            .map(|r| self.0[r].iter().map(|c| c.to_char()).collect())
+            .collect()
+    }
+
+    /// A FEN-like board field of the occupancy (`L`/`D` for pieces).
+    pub fn field(&self) -> String {
+        let mut s = String::new();
+        for r in (0..8).rev() {
+            let mut gap = 0;
+            for f in 0..8 {
+                match self.0[r][f] {
+                    Cell::Empty => gap += 1,
+                    c => {
+                        if gap > 0 {
+                            s.push_str(&gap.to_string());
+                            gap = 0;
+                        }
+                        s.push(c.to_char());
+                    }
+                }
+            }
+            if gap > 0 {
+                s.push_str(&gap.to_string());
+            }
+            if r > 0 {
+                s.push('/');
+            }
+        }
+        s
+    }
+}
+
+/// Per-square evidence: weighted shares of light-piece, dark-piece and other pixels.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct SquareEvidence {
+    pub light: f64,
+    pub dark: f64,
+    pub other: f64,
+}
+
+/// Sample points of the centre-weighted window, in square units around the
+/// square's centre, with their weights (1 − (r/R)²).
+#[derive(Debug, Clone)]
+pub struct Window {
+    points: Vec<([f64; 2], f64)>,
+    total: f64,
+}
+
+impl Window {
+    /// A window of radius `radius` squares sampled on an n×n grid.
+    pub fn new(radius: f64, n: usize) -> Window {
+        let mut points = Vec::with_capacity(n * n);
+        for i in 0..n {
+            for j in 0..n {
+                let dx = (i as f64 + 0.5) / n as f64 * 2.0 - 1.0;
+                let dy = (j as f64 + 0.5) / n as f64 * 2.0 - 1.0;
+                let r2 = dx * dx + dy * dy;
+                if r2 < 1.0 {
+                    points.push(([dx * radius, dy * radius], 1.0 - r2));
+                }
+            }
+        }
+        let total = points.iter().map(|p| p.1).sum();
+        Window { points, total }
+    }
+
+    /// Evidence of the square at (file, rank) under a homography.
+    pub fn evidence(
+        &self,
+        map: &ClassMap,
+        h: &Homography,
+        file: usize,
+        rank: usize,
+    ) -> SquareEvidence {
+        let (cx, cy) = (file as f64 + 0.5, rank as f64 + 0.5);
+        let mut e = SquareEvidence::default();
+        let mut seen = 0.0;
+        for (p, wgt) in &self.points {
+            let [x, y] = h.apply([cx + p[0], cy + p[1]]);
+            if x < 0.0 || y < 0.0 || x >= map.width as f64 || y >= map.height as f64 {
+                continue;
+            }
+            seen += wgt;
+            match map.at(x as u32, y as u32) {
+                Class::LightPiece => e.light += wgt,
+                Class::DarkPiece => e.dark += wgt,
+                Class::Other => e.other += wgt,
+                _ => {}
+            }
+        }
+        let t = if seen > 0.0 { seen } else { self.total };
+        e.light /= t;
+        e.dark /= t;
+        e.other /= t;
+        e
+    }
+}
+
+/// Reads the 8×8 occupancy: a square is occupied when its piece share exceeds
+/// `occupied_threshold`; the colour is the larger share.
+pub fn occupancy(
+    map: &ClassMap,
+    h: &Homography,
+    window: &Window,
+    occupied_threshold: f64,
+) -> (Occupancy, [[SquareEvidence; 8]; 8]) {
+    let mut o = Occupancy::empty();
+    let mut ev = [[SquareEvidence::default(); 8]; 8];
+    for (rank, row) in ev.iter_mut().enumerate() {
+        for (file, cell) in row.iter_mut().enumerate() {
+            let e = window.evidence(map, h, file, rank);
+            *cell = e;
+            if e.light + e.dark > occupied_threshold {
+                o.0[rank][file] = if e.light >= e.dark {
+                    Cell::Light
+                } else {
+                    Cell::Dark
+                };
+            }
+        }
+    }
+    (o, ev)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn homography_maps_its_four_points() {
+        let src = [
+            Point2::new(0.0, 0.0),
+            Point2::new(8.0, 0.0),
+            Point2::new(8.0, 8.0),
+            Point2::new(0.0, 8.0),
+        ];
+        let dst = [
+            Point2::new(10.0, 300.0),
+            Point2::new(310.0, 290.0),
+            Point2::new(300.0, 5.0),
+            Point2::new(20.0, 12.0),
+        ];
+        let h = Homography::from_points(&src, &dst).unwrap();
+        for i in 0..4 {
+            let p = h.apply([src[i].x, src[i].y]);
+            assert!((p[0] - dst[i].x).abs() < 1e-9 && (p[1] - dst[i].y).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn occupancy_field_and_rows() {
+        let o = Occupancy::from_board(&shakmaty::Board::default());
+        assert_eq!(o.field(), "DDDDDDDD/DDDDDDDD/8/8/8/8/LLLLLLLL/LLLLLLLL");
+        assert_eq!(o.rows()[0], "DDDDDDDD");
+        assert_eq!(o.rows()[7], "LLLLLLLL");
+    }
+}

@@ -1,0 +1,453 @@
+//! Vision calibration: the class colour domains, the board's orientation and
+//! the occupancy threshold, computed from one frame of a known layout and
+//! stored as TOML.
+//!
+//! From pixels only: the central part of the frame is split into light and
+//! dark squares by brightness (Otsu), which finds the dark frame; then each
+//! of the four orientations is tried, and the one where the squares' parity
+//! and the layout's light/dark pieces agree with the pixels wins. Samples
+//! then come from empty squares (square classes), occupied squares' centres
+//! (piece classes) and the ring outside the frame (*other*). Finally the
+//! calibration frame itself must read back exactly as the layout.
+
+use std::path::Path;
+
+use image::RgbImage;
+use nalgebra::{Point2, Vector3};
+use serde::{Deserialize, Serialize};
+use shakmaty::Board;
+
+use super::board::{self, Cell, Homography, Occupancy, Orientation, Window};
+use super::classify::{feature, Class, ClassMap, Classifier, Domain};
+
+/// Everything vision needs besides the frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VisionCalibration {
+    /// Frame size this calibration was made for, pixels.
+    pub resolution: [u32; 2],
+    /// Reference frame width / square size (a ruler measurement of the board).
+    pub frame_ratio: f64,
+    /// Image corner (0 top-left, clockwise) where the a1 corner of the board lies.
+    pub a1_corner: u8,
+    /// Mahalanobis radius of a class domain, standard deviations.
+    pub max_distance: f64,
+    /// Radius of the centre-weighted window, squares.
+    pub window_radius: f64,
+    /// A square is occupied when its weighted piece share exceeds this.
+    pub occupied_threshold: f64,
+    /// A frame is occluded when the weighted share of *other* pixels over the
+    /// board's squares exceeds this on any square.
+    pub occluded_square_share: f64,
+    /// Consecutive identical readings before a move is accepted.
+    pub debounce_frames: usize,
+    pub domains: Vec<Domain>,
+}
+
+/// Why calibration or loading failed.
+#[derive(Debug, thiserror::Error)]
+pub enum CalibrationError {
+    #[error("{path}: cannot read the vision calibration: {source}")]
+    Read {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("{path}: not a vision calibration: {message}")]
+    Parse { path: String, message: String },
+    #[error("{path}: invalid vision calibration: {message}")]
+    Invalid { path: String, message: String },
+    #[error("calibration frame: {0}")]
+    Board(#[from] board::BoardError),
+    #[error("calibration frame: {0}")]
+    Frame(String),
+}
+
+impl VisionCalibration {
+    /// Loads a calibration file.
+    ///
+    /// # Errors
+    /// Unreadable, not TOML, unknown fields, or nonsense values (named).
+    pub fn load(path: &Path) -> Result<VisionCalibration, CalibrationError> {
+        let p = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| CalibrationError::Read {
+            path: p.clone(),
+            source,
+        })?;
+        let cal: VisionCalibration =
+            toml::from_str(&text).map_err(|e| CalibrationError::Parse {
+                path: p.clone(),
+                message: e.to_string(),
+            })?;
+        cal.check()
+            .map_err(|message| CalibrationError::Invalid { path: p, message })?;
+        Ok(cal)
+    }
+
+    /// Writes the calibration as TOML.
+    ///
+    /// # Errors
+    /// The file cannot be written.
+    pub fn save(&self, path: &Path) -> std::io::Result<()> {
+        let text = toml::to_string_pretty(self).map_err(std::io::Error::other)?;
+        std::fs::write(path, format!("# marineblue vision calibration (written by `marineblue calibrate vision`)\n{text}"))
+    }
+
+    fn check(&self) -> Result<(), String> {
+        if self.resolution[0] == 0 || self.resolution[1] == 0 {
+            return Err("resolution: must be positive".into());
+        }
+        if !(0.0..=2.0).contains(&self.frame_ratio) {
+            return Err(format!("frame_ratio: {} is not 0..2", self.frame_ratio));
+        }
+        if self.a1_corner > 3 {
+            return Err(format!("a1_corner: {} is not 0..3", self.a1_corner));
+        }
+        if !(0.05..=0.5).contains(&self.window_radius) {
+            return Err(format!(
+                "window_radius: {} is not 0.05..0.5",
+                self.window_radius
+            ));
+        }
+        if !(0.0..1.0).contains(&self.occupied_threshold) {
+            return Err(format!(
+                "occupied_threshold: {} is not 0..1",
+                self.occupied_threshold
+            ));
+        }
+        for c in [
+            Class::LightSquare,
+            Class::DarkSquare,
+            Class::LightPiece,
+            Class::DarkPiece,
+        ] {
+            if !self.domains.iter().any(|d| d.class == c) {
+                return Err(format!("domains: no domain for {c:?}"));
+            }
+        }
+        for (i, d) in self.domains.iter().enumerate() {
+            if d.mean
+                .iter()
+                .chain(d.inv_cov.iter())
+                .any(|v| !v.is_finite())
+            {
+                return Err(format!("domains[{i}]: non-finite numbers"));
+            }
+        }
+        Ok(())
+    }
+
+    pub fn orientation(&self) -> Orientation {
+        Orientation {
+            a1_corner: self.a1_corner,
+        }
+    }
+
+    pub fn classifier(&self) -> Classifier {
+        Classifier::new(&self.domains, self.max_distance)
+    }
+}
+
+/// Settings of a calibration run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CalibrationSettings {
+    pub frame_ratio: f64,
+    pub max_distance: f64,
+    pub window_radius: f64,
+    pub debounce_frames: usize,
+}
+
+impl Default for CalibrationSettings {
+    fn default() -> Self {
+        CalibrationSettings {
+            frame_ratio: 0.5,
+            max_distance: 6.0,
+            window_radius: 0.38,
+            debounce_frames: 2,
+        }
+    }
+}
+
+/// Otsu's threshold of brightness values 0..=255.
+fn otsu(hist: &[u64; 256]) -> u8 {
+    let total: u64 = hist.iter().sum();
+    let sum: f64 = hist
+        .iter()
+        .enumerate()
+        .map(|(i, c)| i as f64 * *c as f64)
+        .sum();
+    let (mut w0, mut s0, mut best, mut t) = (0.0, 0.0, -1.0, 0u8);
+    for (i, c) in hist.iter().enumerate() {
+        w0 += *c as f64;
+        if w0 == 0.0 {
+            continue;
+        }
+        let w1 = total as f64 - w0;
+        if w1 == 0.0 {
+            break;
+        }
+        s0 += i as f64 * *c as f64;
+        let (m0, m1) = (s0 / w0, (sum - s0) / w1);
+        let between = w0 * w1 * (m0 - m1).powi(2);
+        if between > best {
+            best = between;
+            t = i as u8;
+        }
+    }
+    t
+}
+
+fn pixel(img: &RgbImage, p: [f64; 2]) -> Option<[u8; 3]> {
+    let (x, y) = (p[0].floor(), p[1].floor());
+    if x < 0.0 || y < 0.0 || x >= img.width() as f64 || y >= img.height() as f64 {
+        return None;
+    }
+    Some(img.get_pixel(x as u32, y as u32).0)
+}
+
+/// Feature samples of a disc (radius in squares) around a board point.
+fn disc_samples(
+    img: &RgbImage,
+    h: &Homography,
+    centre: [f64; 2],
+    radius: f64,
+    out: &mut Vec<Vector3<f64>>,
+) {
+    let n = 9;
+    for i in 0..n {
+        for j in 0..n {
+            let dx = (i as f64 + 0.5) / n as f64 * 2.0 - 1.0;
+            let dy = (j as f64 + 0.5) / n as f64 * 2.0 - 1.0;
+            if dx * dx + dy * dy > 1.0 {
+                continue;
+            }
+            if let Some(px) = pixel(
+                img,
+                h.apply([centre[0] + dx * radius, centre[1] + dy * radius]),
+            ) {
+                out.push(feature(px));
+            }
+        }
+    }
+}
+
+/// Samples of the four classes from a frame under a board homography, using
+/// only the squares for which `use_square(file, rank)` is true.
+pub fn sample_classes(
+    img: &RgbImage,
+    h: &Homography,
+    layout: &Board,
+    use_square: impl Fn(usize, usize) -> bool,
+) -> [Vec<Vector3<f64>>; 4] {
+    let mut s: [Vec<Vector3<f64>>; 4] = Default::default();
+    for rank in 0..8 {
+        for file in 0..8 {
+            if !use_square(file, rank) {
+                continue;
+            }
+            let sq = shakmaty::Square::from_coords(
+                shakmaty::File::new(file as u32),
+                shakmaty::Rank::new(rank as u32),
+            );
+            let c = [file as f64 + 0.5, rank as f64 + 0.5];
+            match layout.piece_at(sq) {
+                Some(p) => {
+                    let k = if p.color == shakmaty::Color::White {
+                        2
+                    } else {
+                        3
+                    };
+                    disc_samples(img, h, c, 0.12, &mut s[k]);
+                }
+                None => {
+                    let k = if (file + rank) % 2 == 1 { 0 } else { 1 };
+                    disc_samples(img, h, c, 0.38, &mut s[k]);
+                }
+            }
+        }
+    }
+    s
+}
+
+/// Fits the four board classes (plus optional *other* samples) to domains.
+pub fn fit_domains(
+    samples: &[Vec<Vector3<f64>>; 4],
+    other: &[Vector3<f64>],
+) -> Result<Vec<Domain>, CalibrationError> {
+    let classes = [
+        Class::LightSquare,
+        Class::DarkSquare,
+        Class::LightPiece,
+        Class::DarkPiece,
+    ];
+    let mut domains = Vec::with_capacity(5);
+    for (k, c) in classes.iter().enumerate() {
+        domains.push(Domain::fit(*c, &samples[k]).ok_or_else(|| {
+            CalibrationError::Frame(format!("too few {c:?} pixels to fit its colour domain"))
+        })?);
+    }
+    if let Some(d) = Domain::fit(Class::Other, other) {
+        domains.push(d);
+    }
+    Ok(domains)
+}
+
+/// Calibrates from one frame showing `layout` (the start position, or any
+/// position the user names).
+///
+/// # Errors
+/// No board found, an orientation that matches nothing, or a calibration that
+/// cannot read its own frame back.
+pub fn calibrate(
+    img: &RgbImage,
+    layout: &Board,
+    settings: CalibrationSettings,
+) -> Result<VisionCalibration, CalibrationError> {
+    let (w, h) = img.dimensions();
+    // 1. Light/dark squares by brightness in the middle of the frame.
+    let mut hist = [0u64; 256];
+    let (x0, x1, y0, y1) = (w * 3 / 10, w * 7 / 10, h * 3 / 10, h * 7 / 10);
+    for y in y0..y1 {
+        for x in x0..x1 {
+            let p = img.get_pixel(x, y).0;
+            hist[*p.iter().max().unwrap_or(&0) as usize] += 1;
+        }
+    }
+    let t = otsu(&hist);
+    let (mut light, mut dark) = (Vec::new(), Vec::new());
+    for y in (y0..y1).step_by(2) {
+        for x in (x0..x1).step_by(2) {
+            let p = img.get_pixel(x, y).0;
+            let f = feature(p);
+            if *p.iter().max().unwrap_or(&0) > t {
+                light.push(f);
+            } else {
+                dark.push(f);
+            }
+        }
+    }
+    let boot = [
+        Domain::fit(Class::LightSquare, &light).ok_or_else(|| {
+            CalibrationError::Frame("no light squares in the middle of the frame".into())
+        })?,
+        Domain::fit(Class::DarkSquare, &dark).ok_or_else(|| {
+            CalibrationError::Frame("no dark squares in the middle of the frame".into())
+        })?,
+    ];
+    let boot_classifier = Classifier::new(&boot, 3.0);
+    let mut map = ClassMap {
+        width: w,
+        height: h,
+        classes: Vec::new(),
+    };
+    boot_classifier.classify_into(img.as_raw(), &mut map.classes);
+    let mut scratch = Vec::new();
+    let corners = board::find_corners(&map, &mut scratch)?;
+
+    // 2. Orientation: squares' parity and pieces' lightness must agree.
+    let mut best: Option<(f64, u8, Homography)> = None;
+    for k in 0..4u8 {
+        let Some(hm) =
+            board::board_homography(&corners, Orientation { a1_corner: k }, settings.frame_ratio)
+        else {
+            continue;
+        };
+        let s = sample_classes(img, &hm, layout, |_, _| true);
+        let mean_v = |v: &Vec<Vector3<f64>>| {
+            if v.is_empty() {
+                0.0
+            } else {
+                v.iter().map(|f| f.z).sum::<f64>() / v.len() as f64
+            }
+        };
+        let score = (mean_v(&s[0]) - mean_v(&s[1])) + (mean_v(&s[2]) - mean_v(&s[3]));
+        if best.as_ref().is_none_or(|b| score > b.0) {
+            best = Some((score, k, hm));
+        }
+    }
+    let (_, a1_corner, hm) =
+        best.ok_or_else(|| CalibrationError::Frame("degenerate board corners".into()))?;
+
+    // 3. Samples and domains; *other* from the ring just outside the frame.
+    let samples = sample_classes(img, &hm, layout, |_, _| true);
+    let mut other = Vec::new();
+    let f = settings.frame_ratio;
+    for i in 0..64 {
+        let s = -f + (8.0 + 2.0 * f) * (i as f64 + 0.5) / 64.0;
+        for off in [0.4, 0.8] {
+            for p in [
+                [s, -f - off],
+                [s, 8.0 + f + off],
+                [-f - off, s],
+                [8.0 + f + off, s],
+            ] {
+                if let Some(px) = pixel(img, hm.apply(p)) {
+                    other.push(feature(px));
+                }
+            }
+        }
+    }
+    let domains = fit_domains(&samples, &other)?;
+    let mut cal = VisionCalibration {
+        resolution: [w, h],
+        frame_ratio: settings.frame_ratio,
+        a1_corner,
+        max_distance: settings.max_distance,
+        window_radius: settings.window_radius,
+        occupied_threshold: 0.0,
+        occluded_square_share: 0.25,
+        debounce_frames: settings.debounce_frames,
+        domains,
+    };
+
+    // 4. Threshold between the emptiest occupied and the fullest empty square.
+    let classifier = cal.classifier();
+    classifier.classify_into(img.as_raw(), &mut map.classes);
+    let window = Window::new(cal.window_radius, 16);
+    let (_, evidence) = board::occupancy(&map, &hm, &window, 0.5);
+    let want = Occupancy::from_board(layout);
+    let (mut max_empty, mut min_full) = (0.0f64, 1.0f64);
+    for r in 0..8 {
+        for fl in 0..8 {
+            let share = evidence[r][fl].light + evidence[r][fl].dark;
+            if want.0[r][fl] == Cell::Empty {
+                max_empty = max_empty.max(share);
+            } else {
+                min_full = min_full.min(share);
+            }
+        }
+    }
+    if min_full <= max_empty {
+        return Err(CalibrationError::Frame(format!(
+            "occupied and empty squares overlap (fullest empty {max_empty:.2}, emptiest occupied {min_full:.2})"
+        )));
+    }
+    cal.occupied_threshold = (max_empty + min_full) / 2.0;
+    let (read, _) = board::occupancy(&map, &hm, &window, cal.occupied_threshold);
+    if read != want {
+        return Err(CalibrationError::Frame(format!(
+            "the calibration frame reads {} instead of {}",
+            read.field(),
+            want.field()
+        )));
+    }
+    Ok(cal)
+}
+
+/// The board homography of a rectified frame whose squares are `square_px`
+/// wide with rank 8 at the top (e.g. the Raspberry Turk frame).
+pub fn rectified_homography(square_px: f64) -> Homography {
+    let src = [
+        Point2::new(0.0, 0.0),
+        Point2::new(8.0, 0.0),
+        Point2::new(8.0, 8.0),
+        Point2::new(0.0, 8.0),
+    ];
+    let s = 8.0 * square_px;
+    let dst = [
+        Point2::new(0.0, s),
+        Point2::new(s, s),
+        Point2::new(s, 0.0),
+        Point2::new(0.0, 0.0),
+    ];
+    Homography::from_points(&src, &dst).expect("a square maps to a square")
+}

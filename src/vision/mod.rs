@@ -1,0 +1,120 @@
+//! Vision: the paper's three layers, from pixels to the human's move.
+//!
+//! 1. [`classify`]: HSB pixel classes through a lookup table.
+//! 2. [`board`]: the frame's corners, a homography, per-square occupancy.
+//! 3. [`position`]: the legal move that explains the change; debounce.
+//!
+//! Vision sees pixels only: an RGB frame plus its own [`calibration`]. It
+//! never imports the simulator and never reads ground truth.
+//!
+//! ```no_run
+//! use marineblue::vision::{calibration::VisionCalibration, Vision};
+//! let cal = VisionCalibration::load("vision.toml".as_ref())?;
+//! let mut vision = Vision::new(cal);
+//! let frame = image::open("frame.png")?.to_rgb8();
+//! let reading = vision.analyse(&frame)?;
+//! println!("{}", reading.occupancy.field());
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+pub mod board;
+pub mod calibration;
+pub mod classify;
+pub mod overlay;
+pub mod position;
+
+use image::RgbImage;
+
+use board::{BoardError, Homography, ImageCorners, Occupancy, SquareEvidence, Window};
+use calibration::VisionCalibration;
+use classify::{ClassMap, Classifier};
+
+/// Why a frame could not be read.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum VisionError {
+    #[error("frame is {got:?} pixels but the calibration is for {expected:?}: recalibrate for this camera")]
+    WrongSize { expected: [u32; 2], got: [u32; 2] },
+    #[error(transparent)]
+    Board(#[from] BoardError),
+}
+
+/// One frame, read.
+#[derive(Debug, Clone)]
+pub struct Reading {
+    pub corners: ImageCorners,
+    pub homography: Homography,
+    pub occupancy: Occupancy,
+    pub evidence: [[SquareEvidence; 8]; 8],
+    /// Something that is neither board nor piece (a hand, the arm) covers a square.
+    pub occluded: bool,
+}
+
+/// The vision pipeline with its calibration and reused buffers.
+pub struct Vision {
+    pub calibration: VisionCalibration,
+    classifier: Classifier,
+    window: Window,
+    map: ClassMap,
+    scratch: Vec<u32>,
+}
+
+impl Vision {
+    pub fn new(calibration: VisionCalibration) -> Vision {
+        let classifier = calibration.classifier();
+        let window = Window::new(calibration.window_radius, 16);
+        Vision {
+            calibration,
+            classifier,
+            window,
+            map: ClassMap::default(),
+            scratch: Vec::new(),
+        }
+    }
+
+    /// The class map of the last analysed frame.
+    pub fn class_map(&self) -> &ClassMap {
+        &self.map
+    }
+
+    /// Reads a frame: classes, board, occupancy. The board is found anew in every frame.
+    ///
+    /// # Errors
+    /// Wrong frame size for the calibration, or no board in the frame.
+    pub fn analyse(&mut self, frame: &RgbImage) -> Result<Reading, VisionError> {
+        let (w, h) = frame.dimensions();
+        if [w, h] != self.calibration.resolution {
+            return Err(VisionError::WrongSize {
+                expected: self.calibration.resolution,
+                got: [w, h],
+            });
+        }
+        self.map.width = w;
+        self.map.height = h;
+        self.classifier
+            .classify_into(frame.as_raw(), &mut self.map.classes);
+        let corners = board::find_corners(&self.map, &mut self.scratch)?;
+        let homography = board::board_homography(
+            &corners,
+            self.calibration.orientation(),
+            self.calibration.frame_ratio,
+        )
+        .ok_or(BoardError::Implausible { sides: [0.0; 4] })?;
+        let (occupancy, evidence) = board::occupancy(
+            &self.map,
+            &homography,
+            &self.window,
+            self.calibration.occupied_threshold,
+        );
+        let occluded = evidence
+            .iter()
+            .flatten()
+            .any(|e| e.other > self.calibration.occluded_square_share);
+        Ok(Reading {
+            corners,
+            homography,
+            occupancy,
+            evidence,
+            occluded,
+        })
+    }
+}
