@@ -240,6 +240,18 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     report.physics_realtime_factor
                 );
                 println!("physics_us_per_step      {:.1}", report.physics_us_per_step);
+                if let (Some(ms), Some(sq), Some(mv)) = (
+                    report.vision_ms_per_frame,
+                    report.vision_square_accuracy,
+                    report.vision_move_accuracy,
+                ) {
+                    println!("vision_ms_per_frame      {ms:.3}");
+                    println!(
+                        "vision_square_accuracy   {:.4}  ({} frames)",
+                        sq, report.vision_frames
+                    );
+                    println!("vision_move_accuracy     {mv:.4}");
+                }
                 match report.render_ms_per_frame {
                     Some(ms) => println!(
                         "render_ms_per_frame      {ms:.2}  ({})",
@@ -320,9 +332,11 @@ fn vision_command(
                 position::Inference::Ambiguous(ms) => {
                     verdict = format!("ambiguous: {} moves fit", ms.len())
                 }
-                position::Inference::Illegal { changed_squares } => verdict = format!(
+                position::Inference::Illegal { changed_squares } => {
+                    verdict = format!(
                     "no legal move explains the change ({changed_squares} squares): redo your move"
-                ),
+                )
+                }
             }
         }
     }

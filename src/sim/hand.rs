@@ -49,6 +49,29 @@ enum Leg {
     Release,
 }
 
+/// A person's placement error: (dx, dy) mm, Gaussian of `sigma_mm` per axis
+/// capped at `max_mm`, and a turn about the axis (radians, Gaussian of `sigma_deg`).
+pub fn scatter(rng: &mut Pcg64, sigma_mm: f64, max_mm: f64, sigma_deg: f64) -> (f64, f64, f64) {
+    scatter_draw(rng, sigma_mm, max_mm, sigma_deg)
+}
+
+fn scatter_draw(rng: &mut Pcg64, sigma_mm: f64, max_mm: f64, sigma_deg: f64) -> (f64, f64, f64) {
+    let mut n = || -> f64 {
+        // Box–Muller from two uniforms: deterministic per seed.
+        let u1: f64 = rng.random_range(1e-12..1.0);
+        let u2: f64 = rng.random_range(0.0..1.0);
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    };
+    let mut dx = n() * sigma_mm;
+    let mut dy = n() * sigma_mm;
+    let r = (dx * dx + dy * dy).sqrt();
+    if r > max_mm {
+        dx *= max_mm / r;
+        dy *= max_mm / r;
+    }
+    (dx, dy, (n() * sigma_deg).to_radians())
+}
+
 /// The hand and its plan.
 #[derive(Debug)]
 pub struct SimHand {
@@ -194,20 +217,7 @@ impl SimHand {
                 let grip_height = p.height_mm - GRASP_BELOW_TOP_MM;
                 let carry_z = self.tallest + self.clearance + grip_height;
                 let (dx, dy, yaw) = if scatter {
-                    let mut n = || -> f64 {
-                        // Box–Muller from two uniforms: deterministic per seed.
-                        let u1: f64 = rng.random_range(1e-12..1.0);
-                        let u2: f64 = rng.random_range(0.0..1.0);
-                        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-                    };
-                    let mut dx = n() * self.scatter;
-                    let mut dy = n() * self.scatter;
-                    let r = (dx * dx + dy * dy).sqrt();
-                    if r > self.max_scatter {
-                        dx *= self.max_scatter / r;
-                        dy *= self.max_scatter / r;
-                    }
-                    (dx, dy, (n() * self.scatter_rot).to_radians())
+                    scatter_draw(rng, self.scatter, self.max_scatter, self.scatter_rot)
                 } else {
                     (0.0, 0.0, 0.0)
                 };

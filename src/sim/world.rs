@@ -162,6 +162,32 @@ impl World {
         }
     }
 
+    /// As [`World::new`], but every piece set down as a person would: off its
+    /// square's centre by the hand's seeded scatter and turned about its axis.
+    pub fn new_scattered(scene: &Scene, board: &Board, seed: u64) -> World {
+        let mut w = World::new(scene, board, seed);
+        let h = &scene.hand;
+        for i in 0..w.pieces.len() {
+            if w.pieces[i].reserve {
+                continue;
+            }
+            let (dx, dy, yaw) = super::hand::scatter(
+                &mut w.rng,
+                h.scatter_mm,
+                h.max_scatter_mm,
+                h.scatter_rotation_deg,
+            );
+            let body = &mut w.physics.bodies[w.pieces[i].body];
+            let t = body.translation();
+            let q = *body.rotation() * Rotation::from_rotation_z(yaw as f32);
+            body.set_position(
+                Pose::from_parts(Vector::new(t.x + m(dx), t.y + m(dy), t.z), q),
+                true,
+            );
+        }
+        w
+    }
+
     /// One fixed physics step.
     pub fn step(&mut self) {
         let dt = self.clock.step_s();

@@ -84,6 +84,13 @@ pub enum BoardError {
     Implausible { sides: [f64; 4] },
 }
 
+/// Buffers reused from frame to frame by [`find_corners`].
+#[derive(Debug, Clone, Default)]
+pub struct Scratch {
+    integral: Vec<u32>,
+    edge_points: Vec<Point2<f64>>,
+}
+
 /// Finds the frame's outer corners in a class map.
 ///
 /// A pixel counts when it and most of its 5×5 neighbourhood are dark-square
@@ -93,7 +100,11 @@ pub enum BoardError {
 ///
 /// # Errors
 /// No frame, or a quadrilateral with wildly unequal sides.
-pub fn find_corners(map: &ClassMap, scratch: &mut Vec<u32>) -> Result<ImageCorners, BoardError> {
+pub fn find_corners(map: &ClassMap, scratch: &mut Scratch) -> Result<ImageCorners, BoardError> {
+    let Scratch {
+        integral: scratch,
+        edge_points: pts,
+    } = scratch;
     let (w, h) = (map.width as usize, map.height as usize);
     // Integral image of the dark mask.
     scratch.clear();
@@ -151,7 +162,7 @@ pub fn find_corners(map: &ClassMap, scratch: &mut Vec<u32>) -> Result<ImageCorne
         let t = along / len;
         // Outward normal (image y down; corners run clockwise on screen).
         let n = nalgebra::Vector2::new(t.y, -t.x);
-        let mut pts = Vec::with_capacity(len as usize);
+        pts.clear();
         let samples = (len as usize).min(400);
         for k in 0..samples {
             let s = 0.1 + 0.8 * k as f64 / samples as f64;
@@ -185,7 +196,7 @@ pub fn find_corners(map: &ClassMap, scratch: &mut Vec<u32>) -> Result<ImageCorne
             .fold(nalgebra::Vector2::zeros(), |acc, p| acc + p.coords)
             / pts.len() as f64;
         let mut m = nalgebra::Matrix2::zeros();
-        for p in &pts {
+        for p in pts.iter() {
             let d = p.coords - c;
             m += d * d.transpose();
         }

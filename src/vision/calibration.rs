@@ -10,6 +10,9 @@
 //! (piece classes) and the ring outside the frame (*other*). Finally the
 //! calibration frame itself must read back exactly as the layout.
 
+// Grid loops index [rank][file] arrays by their chess coordinates on purpose.
+#![allow(clippy::needless_range_loop)]
+
 use std::path::Path;
 
 use image::RgbImage;
@@ -160,7 +163,7 @@ impl Default for CalibrationSettings {
     fn default() -> Self {
         CalibrationSettings {
             frame_ratio: 0.5,
-            max_distance: 6.0,
+            max_distance: 4.0,
             window_radius: 0.38,
             debounce_frames: 2,
         }
@@ -232,6 +235,10 @@ fn disc_samples(
 
 /// Samples of the four classes from a frame under a board homography, using
 /// only the squares for which `use_square(file, rank)` is true.
+///
+/// Square classes come from empty squares' windows. Piece classes come from
+/// occupied squares' windows too, but only from pixels far from both square
+/// domains, so a piece's shaded side counts as well as its top.
 pub fn sample_classes(
     img: &RgbImage,
     h: &Homography,
@@ -239,30 +246,50 @@ pub fn sample_classes(
     use_square: impl Fn(usize, usize) -> bool,
 ) -> [Vec<Vector3<f64>>; 4] {
     let mut s: [Vec<Vector3<f64>>; 4] = Default::default();
+    let square = |file: usize, rank: usize| {
+        shakmaty::Square::from_coords(
+            shakmaty::File::new(file as u32),
+            shakmaty::Rank::new(rank as u32),
+        )
+    };
+    let mut occupied = Vec::new();
     for rank in 0..8 {
         for file in 0..8 {
             if !use_square(file, rank) {
                 continue;
             }
-            let sq = shakmaty::Square::from_coords(
-                shakmaty::File::new(file as u32),
-                shakmaty::Rank::new(rank as u32),
-            );
             let c = [file as f64 + 0.5, rank as f64 + 0.5];
-            match layout.piece_at(sq) {
-                Some(p) => {
-                    let k = if p.color == shakmaty::Color::White {
-                        2
-                    } else {
-                        3
-                    };
-                    disc_samples(img, h, c, 0.12, &mut s[k]);
-                }
+            match layout.piece_at(square(file, rank)) {
+                Some(p) => occupied.push((c, p.color)),
                 None => {
                     let k = if (file + rank) % 2 == 1 { 0 } else { 1 };
                     disc_samples(img, h, c, 0.38, &mut s[k]);
                 }
             }
+        }
+    }
+    let squares: Vec<Domain> = [(Class::LightSquare, 0), (Class::DarkSquare, 1)]
+        .iter()
+        .filter_map(|(c, k)| Domain::fit(*c, &s[*k]))
+        .collect();
+    let mut window = Vec::new();
+    for (c, color) in occupied {
+        let k = if color == shakmaty::Color::White {
+            2
+        } else {
+            3
+        };
+        window.clear();
+        disc_samples(img, h, c, 0.33, &mut window);
+        let before = s[k].len();
+        s[k].extend(
+            window
+                .iter()
+                .filter(|f| squares.len() < 2 || squares.iter().all(|d| d.distance2(f) > 36.0)),
+        );
+        if s[k].len() == before {
+            // Square domains unknown or the piece looks like the square: take its centre.
+            disc_samples(img, h, c, 0.1, &mut s[k]);
         }
     }
     s
@@ -285,7 +312,7 @@ pub fn fit_domains(
             CalibrationError::Frame(format!("too few {c:?} pixels to fit its colour domain"))
         })?);
     }
-    if let Some(d) = Domain::fit(Class::Other, other) {
+    if let Some(d) = Domain::fit_robust(Class::Other, other) {
         domains.push(d);
     }
     Ok(domains)
@@ -340,8 +367,7 @@ pub fn calibrate(
         classes: Vec::new(),
     };
     boot_classifier.classify_into(img.as_raw(), &mut map.classes);
-    let mut scratch = Vec::new();
-    let corners = board::find_corners(&map, &mut scratch)?;
+    let corners = board::find_corners(&map, &mut board::Scratch::default())?;
 
     // 2. Orientation: squares' parity and pieces' lightness must agree.
     let mut best: Option<(f64, u8, Homography)> = None;
@@ -431,6 +457,57 @@ pub fn calibrate(
         )));
     }
     Ok(cal)
+}
+
+/// Domains and occupancy threshold fitted on the chosen squares of a frame
+/// whose board region is already known (no corner finding): the classification
+/// and occupancy layers alone, e.g. for a rectified real frame.
+///
+/// # Errors
+/// Too few pixels of a class, or occupied and empty squares that overlap.
+pub fn fit_on_region(
+    img: &RgbImage,
+    h: &Homography,
+    layout: &Board,
+    use_square: impl Fn(usize, usize) -> bool + Copy,
+    max_distance: f64,
+    window_radius: f64,
+) -> Result<(Classifier, f64), CalibrationError> {
+    let samples = sample_classes(img, h, layout, use_square);
+    let domains = fit_domains(&samples, &[])?;
+    let classifier = Classifier::new(&domains, max_distance);
+    let mut map = ClassMap {
+        width: img.width(),
+        height: img.height(),
+        classes: Vec::new(),
+    };
+    classifier.classify_into(img.as_raw(), &mut map.classes);
+    let window = Window::new(window_radius, 16);
+    let (_, evidence) = board::occupancy(&map, h, &window, 0.5);
+    let (mut max_empty, mut min_full) = (0.0f64, 1.0f64);
+    for rank in 0..8 {
+        for file in 0..8 {
+            if !use_square(file, rank) {
+                continue;
+            }
+            let share = evidence[rank][file].light + evidence[rank][file].dark;
+            let sq = shakmaty::Square::from_coords(
+                shakmaty::File::new(file as u32),
+                shakmaty::Rank::new(rank as u32),
+            );
+            if layout.piece_at(sq).is_some() {
+                min_full = min_full.min(share);
+            } else {
+                max_empty = max_empty.max(share);
+            }
+        }
+    }
+    if min_full <= max_empty {
+        return Err(CalibrationError::Frame(format!(
+            "occupied and empty squares overlap (fullest empty {max_empty:.2}, emptiest occupied {min_full:.2})"
+        )));
+    }
+    Ok((classifier, (max_empty + min_full) / 2.0))
 }
 
 /// The board homography of a rectified frame whose squares are `square_px`

@@ -1,9 +1,10 @@
 //! Layer 1: pixel classification in HSB (the paper moved from RGB to HSB
 //! because light squares and light pieces overlapped in RGB).
 //!
-//! Each class's colour domain is a Gaussian in the hue-saturation disc plus
-//! brightness — feature (s·cos h, s·sin h, v) — fitted from calibration
-//! samples. Classification is a lookup in a 32×32×32 RGB table built once
+//! Each class's colour domain is a Gaussian in the HSB cone — feature
+//! (s·b·cos h, s·b·sin h, b): hue as an angle, saturation scaled by brightness
+//! (chroma), so the hue of near-black pixels, which is noise, carries little
+//! weight — fitted from calibration samples. Classification is a lookup in a 32×32×32 RGB table built once
 //! from the domains: a pixel takes the class of smallest Mahalanobis distance,
 //! or *other* when no domain is within `max_distance`.
 
@@ -54,7 +55,7 @@ impl Class {
     }
 }
 
-/// The HSB feature of an sRGB pixel: (s·cos h, s·sin h, v), each in −1..1.
+/// The HSB-cone feature of an sRGB pixel: (s·v·cos h, s·v·sin h, v), each in −1..1.
 pub fn feature(rgb: [u8; 3]) -> Vector3<f64> {
     let [r, g, b] = rgb.map(|c| c as f64 / 255.0);
     let max = r.max(g).max(b);
@@ -72,7 +73,7 @@ pub fn feature(rgb: [u8; 3]) -> Vector3<f64> {
         60.0 * ((r - g) / d + 4.0)
     };
     let hr = h.to_radians();
-    Vector3::new(s * hr.cos(), s * hr.sin(), v)
+    Vector3::new(s * v * hr.cos(), s * v * hr.sin(), v)
 }
 
 /// A class's colour domain: mean and inverse covariance of the feature.
@@ -120,6 +121,29 @@ impl Domain {
             ],
             samples: samples.len(),
         })
+    }
+
+    /// As [`Domain::fit`], then twice refitted to the 90 % of samples nearest
+    /// the domain, so blended edge pixels do not widen it.
+    pub fn fit_robust(class: Class, samples: &[Vector3<f64>]) -> Option<Domain> {
+        let mut d = Domain::fit(class, samples)?;
+        let mut kept: Vec<Vector3<f64>> = samples.to_vec();
+        for _ in 0..2 {
+            let mut dist: Vec<(f64, usize)> = kept
+                .iter()
+                .enumerate()
+                .map(|(i, f)| (d.distance2(f), i))
+                .collect();
+            dist.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let keep = (dist.len() * 9 / 10).max(8);
+            kept = dist[..keep.min(dist.len())]
+                .iter()
+                .map(|(_, i)| kept[*i])
+                .collect();
+            d = Domain::fit(class, &kept)?;
+        }
+        d.samples = samples.len();
+        Some(d)
     }
 
     /// Squared Mahalanobis distance of a feature to this domain.

@@ -55,7 +55,7 @@ pub struct Vision {
     classifier: Classifier,
     window: Window,
     map: ClassMap,
-    scratch: Vec<u32>,
+    scratch: board::Scratch,
 }
 
 impl Vision {
@@ -67,7 +67,7 @@ impl Vision {
             classifier,
             window,
             map: ClassMap::default(),
-            scratch: Vec::new(),
+            scratch: board::Scratch::default(),
         }
     }
 

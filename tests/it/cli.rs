@@ -96,3 +96,112 @@ fn missing_scene_file_is_an_error_not_a_panic() {
         "{err}"
     );
 }
+
+fn out_dir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("marineblue-it-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn render_calibrate_and_read_a_move_through_the_cli() {
+    let d = out_dir("vision-cli");
+    let cal = d.join("vision.toml");
+    let frame = d.join("after.png");
+    let fen_after = "rnbqkbnr/pppp1ppp/8/4p3/4P3/8/PPPP1PPP/RNBQKBNR w KQkq e6 0 2";
+    let r = marineblue(&[
+        "render",
+        "--fen",
+        fen_after,
+        "--out",
+        frame.to_str().unwrap(),
+    ]);
+    if !r.status.success() && std::env::var("CI").as_deref() != Ok("true") {
+        eprintln!(
+            "\n*** SKIPPING: render failed: {} ***\n",
+            String::from_utf8_lossy(&r.stderr)
+        );
+        return;
+    }
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let c = marineblue(&["calibrate", "vision", "--out", cal.to_str().unwrap()]);
+    assert!(c.status.success(), "{}", String::from_utf8_lossy(&c.stderr));
+    let v = marineblue(&[
+        "vision",
+        frame.to_str().unwrap(),
+        "--calibration",
+        cal.to_str().unwrap(),
+        "--previous",
+        "rnbqkbnr/pppppppp/8/8/4P3/8/PPPP1PPP/RNBQKBNR b KQkq - 0 1",
+        "--overlay",
+        d.join("overlay").to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(v.status.success(), "{}", String::from_utf8_lossy(&v.stderr));
+    let j: serde_json::Value = serde_json::from_slice(&v.stdout).unwrap();
+    assert_eq!(j["move"], "e7e5");
+    assert_eq!(
+        j["board"],
+        "rnbqkbnr/pppp1ppp/8/4p3/4P3/8/PPPP1PPP/RNBQKBNR"
+    );
+    assert_eq!(j["occupancy"][1], "DDDD.DDD");
+    assert_eq!(j["occupancy"][4], "....L...");
+    assert!(d.join("overlay/classes.png").exists() && d.join("overlay/grid.png").exists());
+}
+
+#[test]
+fn vision_bad_input_is_named_not_panicked() {
+    let d = out_dir("vision-bad");
+    let junk = d.join("junk.png");
+    std::fs::write(&junk, b"not a png").unwrap();
+    let grey = d.join("grey.png");
+    image::RgbImage::from_pixel(640, 480, image::Rgb([120, 120, 120]))
+        .save(&grey)
+        .unwrap();
+    let small = d.join("small.png");
+    image::RgbImage::from_pixel(320, 240, image::Rgb([120, 120, 120]))
+        .save(&small)
+        .unwrap();
+    let bad_cal = d.join("bad.toml");
+    std::fs::write(
+        &bad_cal,
+        "resolution = [640, 480]\nframe_ratio = \"wide\"\n",
+    )
+    .unwrap();
+    let good_cal = d.join("good.toml");
+    let c = marineblue(&["calibrate", "vision", "--out", good_cal.to_str().unwrap()]);
+    if !c.status.success() && std::env::var("CI").as_deref() != Ok("true") {
+        eprintln!(
+            "\n*** SKIPPING: calibrate failed: {} ***\n",
+            String::from_utf8_lossy(&c.stderr)
+        );
+        return;
+    }
+    let cases: [(&std::path::Path, &std::path::Path, &str); 4] = [
+        (&junk, &good_cal, "junk.png"),
+        (&grey, &good_cal, "no board"),
+        (&small, &good_cal, "recalibrate"),
+        (&grey, &bad_cal, "bad.toml"),
+    ];
+    for (frame, cal, needle) in cases {
+        let out = marineblue(&[
+            "vision",
+            frame.to_str().unwrap(),
+            "--calibration",
+            cal.to_str().unwrap(),
+        ]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{needle}: should fail");
+        assert!(
+            err.contains(needle) && !err.contains("panicked"),
+            "{needle}: {err}"
+        );
+    }
+    let missing = marineblue(&[
+        "vision",
+        grey.to_str().unwrap(),
+        "--calibration",
+        "/nonexistent/cal.toml",
+    ]);
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("/nonexistent/cal.toml"));
+}

@@ -4,4 +4,5 @@ mod cli;
 mod render;
 mod scenes;
 mod support;
+mod vision;
 mod world;

@@ -1,0 +1,257 @@
+//! Vision on frames of the twin and on a real camera frame.
+
+use image::RgbImage;
+use marineblue::rig;
+use marineblue::scene::Scene;
+use marineblue::sim::World;
+use marineblue::vision::board::{self, Occupancy, Window};
+use marineblue::vision::calibration::{self, VisionCalibration};
+use marineblue::vision::classify::ClassMap;
+use marineblue::vision::position::{infer, Inference};
+use marineblue::vision::Vision;
+use rand::{Rng, SeedableRng};
+use shakmaty::{fen::Fen, uci::UciMove, Board, CastlingMode, Chess, Position, Role};
+
+use crate::support::*;
+
+/// A calibration in the twin, or a loud skip (a failure under CI) without an adapter.
+fn calibrated(scene: &Scene) -> Option<VisionCalibration> {
+    match rig::calibrate_vision(scene, scene.seed) {
+        Ok(c) => Some(c),
+        Err(rig::RigError::Render(e)) if std::env::var("CI").as_deref() != Ok("true") => {
+            eprintln!("\n*** SKIPPING vision test: {e} ***\n");
+            None
+        }
+        Err(e) => panic!("{e}"),
+    }
+}
+
+fn random_position(seed: u64, plies: usize) -> Chess {
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+    let mut pos = Chess::default();
+    for _ in 0..plies {
+        let moves = pos.legal_moves();
+        if moves.is_empty() {
+            break;
+        }
+        let m = moves[rng.random_range(0..moves.len())];
+        pos.play_unchecked(m);
+    }
+    pos
+}
+
+#[test]
+fn unseen_positions_read_exactly_in_every_scene() {
+    for path in shipped_scenes() {
+        let scene = Scene::load(&path).unwrap();
+        let Some(cal) = calibrated(&scene) else {
+            return;
+        };
+        let mut vision = Vision::new(cal);
+        for k in 0..6u64 {
+            let pos = random_position(1000 + k, 20 + 8 * k as usize);
+            let frame = rig::frame_of(&scene, pos.board(), 77 + k).unwrap();
+            let reading = vision
+                .analyse(&frame)
+                .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            assert!(
+                !reading.occluded,
+                "{}: position {k} read as occluded",
+                path.display()
+            );
+            assert_eq!(
+                reading.occupancy.field(),
+                Occupancy::from_board(pos.board()).field(),
+                "{}: position {k} ({})",
+                path.display(),
+                pos.board()
+            );
+        }
+    }
+}
+
+#[test]
+fn light_on_light_and_dark_on_dark() {
+    let scene = default_scene();
+    let Some(cal) = calibrated(&scene) else {
+        return;
+    };
+    let mut vision = Vision::new(cal);
+    // White pieces on light squares only, Black on dark squares only.
+    let board: Board = "1n1b1q1k/r1p1p1p1/1P1P1P1P/N1B1Q1K1/8/8/8/8"
+        .parse()
+        .unwrap();
+    let frame = rig::frame_of(&scene, &board, 3).unwrap();
+    let reading = vision.analyse(&frame).unwrap();
+    assert_eq!(reading.occupancy, Occupancy::from_board(&board));
+}
+
+fn play(pos: &Chess, uci: &str) -> shakmaty::Move {
+    UciMove::from_ascii(uci.as_bytes())
+        .unwrap()
+        .to_move(pos)
+        .unwrap()
+}
+
+/// The hand plays `uci` from `fen`; vision must name the move from the frame pair.
+fn recover(vision: &mut Vision, scene: &Scene, fen: &str, uci: &str, declared: Role) {
+    let pos: Chess = fen
+        .parse::<Fen>()
+        .unwrap()
+        .into_position(CastlingMode::Standard)
+        .unwrap();
+    let mut world = World::new(scene, pos.board(), 11);
+    world.settle(1.0);
+    let mut camera = marineblue::render::Camera::new(scene, 11).unwrap();
+    let before = vision.analyse(&camera.capture(&world).unwrap()).unwrap();
+    assert_eq!(
+        infer(&pos, &before.occupancy, declared),
+        Inference::NoChange,
+        "{fen}"
+    );
+    let m = play(&pos, uci);
+    assert!(world.hand_play(&m), "the hand can play {uci}");
+    world.run_hand(120.0);
+    world.settle(2.0);
+    let after = vision.analyse(&camera.capture(&world).unwrap()).unwrap();
+    assert!(!after.occluded, "{uci}: hand still over the board");
+    assert_eq!(
+        infer(&pos, &after.occupancy, declared),
+        Inference::Move(m),
+        "{fen} {uci}: read {}",
+        after.occupancy.field()
+    );
+}
+
+#[test]
+fn moves_of_every_kind_are_recovered_from_frame_pairs() {
+    let scene = default_scene();
+    let Some(cal) = calibrated(&scene) else {
+        return;
+    };
+    let mut vision = Vision::new(cal);
+    recover(
+        &mut vision,
+        &scene,
+        "rnbqkbnr/pppppppp/8/8/8/8/PPPPPPPP/RNBQKBNR w KQkq - 0 1",
+        "e2e4",
+        Role::Queen,
+    );
+    recover(
+        &mut vision,
+        &scene,
+        "rnbqkbnr/ppp1pppp/8/3p4/4P3/8/PPPP1PPP/RNBQKBNR w KQkq d6 0 2",
+        "e4d5",
+        Role::Queen,
+    );
+    let castle = "r3k2r/pppqbppp/2npbn2/4p3/4P3/2NPBN2/PPPQBPPP/R3K2R w KQkq - 0 1";
+    recover(&mut vision, &scene, castle, "e1g1", Role::Queen);
+    recover(&mut vision, &scene, castle, "e1c1", Role::Queen);
+    recover(
+        &mut vision,
+        &scene,
+        "r3k2r/pppqbppp/2npbn2/4p3/4P3/2NPBN2/PPPQBPPP/R3K2R b KQkq - 0 1",
+        "e8c8",
+        Role::Queen,
+    );
+    recover(
+        &mut vision,
+        &scene,
+        "rnbqkbnr/ppp1p1pp/8/3pPp2/8/8/PPPP1PPP/RNBQKBNR w KQkq f6 0 3",
+        "e5f6",
+        Role::Queen,
+    );
+    recover(
+        &mut vision,
+        &scene,
+        "1n2k3/P7/8/8/8/8/8/4K3 w - - 0 1",
+        "a7b8q",
+        Role::Queen,
+    );
+    recover(
+        &mut vision,
+        &scene,
+        "4k3/8/8/8/8/8/p7/4K3 b - - 0 1",
+        "a2a1q",
+        Role::Queen,
+    );
+}
+
+#[test]
+fn a_hand_over_the_board_is_occlusion() {
+    let scene = default_scene();
+    let Some(cal) = calibrated(&scene) else {
+        return;
+    };
+    let mut vision = Vision::new(cal);
+    let mut world = World::new(&scene, &Board::default(), 2);
+    world.hand.push(marineblue::sim::hand::HandJob::Hover {
+        at_mm: [100.0, 110.0, 70.0],
+        seconds: 5.0,
+    });
+    world.run_for(1.5);
+    let mut camera = marineblue::render::Camera::new(&scene, 2).unwrap();
+    let r = vision.analyse(&camera.capture(&world).unwrap()).unwrap();
+    assert!(r.occluded, "the hand over d4 must make the frame occluded");
+}
+
+/// Which squares (file, rank) a calibration trains on.
+type SquareFilter = fn(usize, usize) -> bool;
+
+#[test]
+fn real_raspberry_turk_frame_held_out_half() {
+    let img: RgbImage = image::open(repo_path("tests/data/rawcapture.png"))
+        .unwrap()
+        .to_rgb8();
+    let label = std::fs::read_to_string(repo_path("tests/data/rawcapture.fen")).unwrap();
+    let layout: Board = label.trim().parse().unwrap();
+    let h = calibration::rectified_homography(60.0);
+    let settings = calibration::CalibrationSettings::default();
+    let want = Occupancy::from_board(&layout);
+    // Train on one half of the squares, score the other half; all four halvings.
+    let halves: [(&str, SquareFilter); 4] = [
+        ("files a-d", |f, _| f < 4),
+        ("files e-h", |f, _| f >= 4),
+        ("ranks 1-4", |_, r| r < 4),
+        ("ranks 5-8", |_, r| r >= 4),
+    ];
+    for (name, train) in halves {
+        let (classifier, threshold) = calibration::fit_on_region(
+            &img,
+            &h,
+            &layout,
+            train,
+            settings.max_distance,
+            settings.window_radius,
+        )
+        .unwrap();
+        let mut map = ClassMap {
+            width: img.width(),
+            height: img.height(),
+            classes: Vec::new(),
+        };
+        classifier.classify_into(img.as_raw(), &mut map.classes);
+        let (read, _) = board::occupancy(
+            &map,
+            &h,
+            &Window::new(settings.window_radius, 16),
+            threshold,
+        );
+        let mut correct = 0;
+        let mut wrong = Vec::new();
+        for rank in 0..8 {
+            for file in 0..8 {
+                if train(file, rank) {
+                    continue;
+                }
+                if read.0[rank][file] == want.0[rank][file] {
+                    correct += 1;
+                } else {
+                    wrong.push(format!("{}{}", (b'a' + file as u8) as char, rank + 1));
+                }
+            }
+        }
+        eprintln!("real frame, trained on {name}: {correct}/32 held-out squares correct");
+        assert_eq!(correct, 32, "trained on {name}; wrong squares: {wrong:?}");
+    }
+}
