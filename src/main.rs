@@ -67,6 +67,37 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Inverse kinematics of a square or point (the scene's nominal arm).
+    Ik {
+        /// A square, e.g. h8.
+        #[arg(long, conflicts_with = "xy")]
+        square: Option<String>,
+        /// A point in the robot frame, mm: X,Y.
+        #[arg(long, value_name = "X,Y")]
+        xy: Option<String>,
+        /// grasp, carry, or a height in mm of the grasp point.
+        #[arg(long, default_value = "grasp")]
+        height: String,
+        #[arg(long, default_value = marineblue::scene::DEFAULT_SCENE_PATH)]
+        scene: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Run a Robix script against a driver.
+    Robix {
+        /// The script file.
+        script: PathBuf,
+        #[arg(long, default_value = "lpt")]
+        dialect: String,
+        /// sim (the twin), print (the native-command stream) or serial:PORT.
+        #[arg(long, default_value = "sim")]
+        driver: String,
+        #[arg(long, default_value = marineblue::scene::DEFAULT_SCENE_PATH)]
+        scene: PathBuf,
+        /// Refuse targets beyond minpos/maxpos (error 102) instead of clamping.
+        #[arg(long)]
+        strict: bool,
+    },
     /// Scene files.
     Scene {
         #[command(subcommand)]
@@ -207,6 +238,20 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             overlay,
             json,
         ),
+        Command::Ik {
+            square,
+            xy,
+            height,
+            scene,
+            json,
+        } => ik_command(square, xy, height, scene, json),
+        Command::Robix {
+            script,
+            dialect,
+            driver,
+            scene,
+            strict,
+        } => robix_command(script, dialect, driver, scene, strict),
         Command::Scene {
             command: SceneCommand::Check { path, json },
         } => {
@@ -357,4 +402,158 @@ fn vision_command(
         println!("{verdict}");
     }
     Ok(ExitCode::SUCCESS)
+}
+
+fn ik_command(
+    square: Option<String>,
+    xy: Option<String>,
+    height: String,
+    scene: PathBuf,
+    json: bool,
+) -> anyhow::Result<ExitCode> {
+    use marineblue::sim::reach;
+    let scene = load_scene(&scene)?;
+    let arm = marineblue::robot::nominal::arm_model(&scene);
+    let (point, role, label) = match (square, xy) {
+        (Some(sq), None) => {
+            let s: shakmaty::Square = sq
+                .parse()
+                .map_err(|_| anyhow::anyhow!("--square {sq:?}: not a square (a1..h8)"))?;
+            let c = marineblue::robot::nominal::square_center_board(&scene, s);
+            (
+                reach::robot_from_board(&scene, c),
+                shakmaty::Role::King,
+                s.to_string(),
+            )
+        }
+        (None, Some(t)) => {
+            let v: Vec<f64> = t
+                .split(',')
+                .map(|p| p.trim().parse::<f64>())
+                .collect::<Result<_, _>>()
+                .map_err(|_| anyhow::anyhow!("--xy {t:?}: expected X,Y in mm"))?;
+            if v.len() != 2 {
+                anyhow::bail!("--xy {t:?}: expected X,Y in mm");
+            }
+            (
+                [v[0], v[1]],
+                shakmaty::Role::King,
+                format!("({}, {})", v[0], v[1]),
+            )
+        }
+        _ => anyhow::bail!("give --square SQ or --xy X,Y"),
+    };
+    let z = match height.as_str() {
+        "grasp" => reach::grasp_height_mm(&scene, role),
+        "carry" => reach::carry_height_mm(&scene, role),
+        h => h
+            .parse::<f64>()
+            .map_err(|_| anyhow::anyhow!("--height {h:?}: expected grasp, carry or mm"))?,
+    };
+    let result = arm.solve(point, z);
+    let units = result
+        .solution()
+        .map(|s| marineblue::robot::nominal::units_for_joints(&scene, &s.joints_deg));
+    let status = match &result {
+        marineblue::robot::kinematics::IkResult::Reachable(_) => "reachable",
+        marineblue::robot::kinematics::IkResult::JointLimited { .. } => "joint-limited",
+        marineblue::robot::kinematics::IkResult::Unreachable { .. } => "unreachable",
+    };
+    if json {
+        let out = serde_json::json!({
+            "target": label, "robot_xy_mm": point, "height_mm": z, "status": status,
+            "result": result, "units": units,
+        });
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    } else {
+        println!("{label} at {z:.1} mm: {status}");
+        if let (Some(s), Some(u)) = (result.solution(), units) {
+            println!(
+                "joints  {:.2}°  {:.2}°  {:.2}°  α {:.2}°  (γ {}°, elbow {:?})",
+                s.joints_deg[0],
+                s.joints_deg[1],
+                s.joints_deg[2],
+                s.joints_deg[3],
+                s.gamma_deg,
+                s.elbow
+            );
+            println!("units   {}  {}  {}  {}", u[0], u[1], u[2], u[3]);
+        } else {
+            println!("{result:?}");
+        }
+    }
+    Ok(if result.is_reachable() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}
+
+fn robix_command(
+    script: PathBuf,
+    dialect: String,
+    driver: String,
+    scene: PathBuf,
+    strict: bool,
+) -> anyhow::Result<ExitCode> {
+    use marineblue::robot::driver::{PrintDriver, ServoDriver};
+    use marineblue::robot::robix::{Dialect, Interpreter};
+    let text = std::fs::read_to_string(&script)
+        .with_context(|| format!("cannot read {}", script.display()))?;
+    let dialect = match dialect.as_str() {
+        "lpt" => Dialect::Lpt,
+        "usb" => Dialect::Usb,
+        d => anyhow::bail!("--dialect {d:?}: expected lpt or usb"),
+    };
+    let mut interp = Interpreter::new(dialect);
+    interp.strict_limits = strict;
+    let result = match driver.as_str() {
+        "print" => interp.run(&text, &mut PrintDriver),
+        "sim" => {
+            let scene = load_scene(&scene)?;
+            let mut world =
+                marineblue::sim::World::new(&scene, &shakmaty::Board::default(), scene.seed);
+            let start: Vec<i32> = scene
+                .arm
+                .start_units
+                .iter()
+                .map(|u| u.round() as i32)
+                .collect();
+            interp.set_targets(&start);
+            let mut d = marineblue::sim::driver::SimDriver::new(&mut world);
+            d.dialect = dialect;
+            let r = interp.run(&text, &mut d);
+            let _ = d.wait_motion();
+            let units: Vec<String> = (0..5)
+                .map(|i| format!("{:.0}", world.arm.commanded_units(i)))
+                .collect();
+            eprintln!(
+                "sim: {:.2} s simulated; servo set-points {}",
+                world.clock.now_s(),
+                units.join(" ")
+            );
+            r
+        }
+        other if other.starts_with("serial:") => {
+            anyhow::bail!(
+                "--driver {other}: the serial controller port is not built yet (use sim or print)"
+            )
+        }
+        other => anyhow::bail!("--driver {other:?}: expected sim, print or serial:PORT"),
+    };
+    match result {
+        Ok(()) => Ok(ExitCode::SUCCESS),
+        Err(e) => {
+            eprintln!(
+                "{}:{}:{}: error {}: {} (at {:?})",
+                script.display(),
+                e.line,
+                e.column,
+                e.code,
+                e.message,
+                e.token
+            );
+            Ok(ExitCode::from(1))
+        }
+    }
 }

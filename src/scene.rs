@@ -334,7 +334,11 @@ pub struct Servo {
     /// Physical zero, absolute units (1 unit = 0.5 µs). Default 3000.
     #[serde(default = "default_p0pos")]
     pub p0pos: i32,
-    /// Hidden true map units → joint angle.
+    /// Joint angle at 0 units as the mechanical drawing gives it, degrees:
+    /// what robot control knows before calibration (the horn's design bend).
+    pub design_bend_deg: f64,
+    /// Hidden true map units → joint angle (its offset differs from the
+    /// design bend by the mounting error).
     pub true_map: TrueMap,
     /// Mechanical top speed, seconds per 60° (hobby servos ≈ 0.2).
     pub max_speed_s_per_60deg: f64,

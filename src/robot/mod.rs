@@ -1,5 +1,9 @@
 //! Robot control: what turns a chess move into Robix script. It knows only its
 //! calibration (segment lengths, angle↔servo maps, trained board corners);
-//! it never reads the simulator.
+//! it never reads the simulator. The only thing that crosses into a driver
+//! is native-command text.
 
+pub mod driver;
 pub mod kinematics;
+pub mod nominal;
+pub mod robix;

@@ -288,7 +288,11 @@ impl SimArm {
         self.clock_s += dt;
         self.controller.step(dt);
         for (i, s) in self.servos.iter_mut().enumerate() {
-            s.command(self.controller.position(i));
+            if let Some(p) = self.controller.params(i) {
+                if p.powered {
+                    s.command(p.pulse_units(self.controller.position(i)));
+                }
+            }
             s.step(dt);
         }
         let poses = self.part_poses();

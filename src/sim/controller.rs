@@ -20,6 +20,20 @@ pub struct ChannelParams {
     pub minpos: f64,
     pub maxpos: f64,
     pub initpos: f64,
+    /// Physical zero, absolute units (the servo sees p0pos + position).
+    pub p0pos: f64,
+    /// Direction reversed (`invert on`).
+    pub inverted: bool,
+    /// Pulses sent (`power on`); an unpowered servo is not driven.
+    pub powered: bool,
+}
+
+impl ChannelParams {
+    /// Pulse width the servo receives for a set-point, as units relative to 3000.
+    pub fn pulse_units(&self, position: f64) -> f64 {
+        let p = if self.inverted { -position } else { position };
+        p + self.p0pos - 3000.0
+    }
 }
 
 impl Default for ChannelParams {
@@ -31,6 +45,9 @@ impl Default for ChannelParams {
             minpos: -1400.0,
             maxpos: 1400.0,
             initpos: 0.0,
+            p0pos: 3000.0,
+            inverted: false,
+            powered: true,
         }
     }
 }

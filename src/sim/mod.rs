@@ -7,6 +7,7 @@
 pub mod arm;
 pub mod clock;
 pub mod controller;
+pub mod driver;
 pub mod frames;
 pub mod hand;
 pub mod reach;

@@ -2,6 +2,7 @@
 
 mod cli;
 mod render;
+mod robix;
 mod scenes;
 mod support;
 mod vision;
