@@ -35,6 +35,19 @@ pub struct BenchReport {
     pub vision_move_accuracy: Option<f64>,
     /// Frames read for the accuracy figures.
     pub vision_frames: usize,
+    /// One inverse-kinematics solve of a square including the γ sweep, µs.
+    pub ik_us_per_solve: f64,
+    /// Robix native commands parsed and dispatched to the recording driver per second.
+    pub robix_commands_per_s: f64,
+    /// Pick-and-place moves by the calibrated arm through Robix in the twin.
+    pub placement_moves: usize,
+    /// Largest / mean distance of a placed piece's centre from its square's centre, mm.
+    pub placement_max_mm: Option<f64>,
+    pub placement_mean_mm: Option<f64>,
+    /// Largest displacement of a piece the arm did not move, mm.
+    pub placement_max_neighbour_disturbance_mm: Option<f64>,
+    pub placement_knocked_over: usize,
+    pub placement_failed_moves: usize,
 }
 
 /// Runs every benchmark.
@@ -48,6 +61,8 @@ pub fn run(scene: &Scene) -> Result<BenchReport, String> {
         Err(e) => (None, format!("none: {e}")),
     };
     let v = vision(scene).ok();
+    let (ik_us, robix_rate) = (ik_speed(scene), robix_speed());
+    let p = placement(scene, 200);
     Ok(BenchReport {
         physics_realtime_factor: factor,
         physics_us_per_step: us,
@@ -58,6 +73,14 @@ pub fn run(scene: &Scene) -> Result<BenchReport, String> {
         vision_square_accuracy: v.as_ref().map(|v| v.1),
         vision_move_accuracy: v.as_ref().map(|v| v.2),
         vision_frames: v.as_ref().map_or(0, |v| v.3),
+        ik_us_per_solve: ik_us,
+        robix_commands_per_s: robix_rate,
+        placement_moves: p.as_ref().map_or(0, |p| p.moves),
+        placement_max_mm: p.as_ref().ok().map(|p| p.max_mm),
+        placement_mean_mm: p.as_ref().ok().map(|p| p.mean_mm),
+        placement_max_neighbour_disturbance_mm: p.as_ref().ok().map(|p| p.max_neighbour_mm),
+        placement_knocked_over: p.as_ref().map_or(0, |p| p.knocked_over),
+        placement_failed_moves: p.as_ref().map_or(0, |p| p.failed),
     })
 }
 
@@ -200,4 +223,161 @@ fn vision(scene: &Scene) -> Result<(f64, f64, f64, usize), String> {
         moves_ok as f64 / moves.max(1) as f64,
         frames,
     ))
+}
+
+fn ik_speed(scene: &Scene) -> f64 {
+    let arm = crate::robot::nominal::arm_model(scene);
+    let t = Instant::now();
+    let mut n = 0u32;
+    for _ in 0..20 {
+        for f in 0..8u8 {
+            for r in 0..8u8 {
+                let c =
+                    crate::sim::reach::robot_from_board(scene, scene.square_center_in_board(f, r));
+                std::hint::black_box(arm.solve(std::hint::black_box(c), 30.0));
+                n += 1;
+            }
+        }
+    }
+    t.elapsed().as_secs_f64() * 1e6 / n as f64
+}
+
+fn robix_speed() -> f64 {
+    use crate::robot::driver::RecordingDriver;
+    use crate::robot::robix::{Dialect, Interpreter};
+    let body =
+        "move 1 to 120, 2 to 640, 3 to 300, 4 to 600\nmove 5 by -20\nmaxspd 1,2 40\naccdec all 8\n";
+    let script = format!("macro m\n{body}end\nm 25000\n");
+    let mut interp = Interpreter::new(Dialect::Lpt);
+    let mut driver = RecordingDriver::default();
+    driver.commands.reserve(100_000);
+    let t = Instant::now();
+    let ok = interp.run(&script, &mut driver).is_ok();
+    let s = t.elapsed().as_secs_f64();
+    if !ok || driver.commands.len() != 100_000 {
+        return 0.0;
+    }
+    driver.commands.len() as f64 / s
+}
+
+/// Placement accuracy figures.
+#[derive(Debug, Clone)]
+pub struct Placement {
+    pub moves: usize,
+    pub max_mm: f64,
+    pub mean_mm: f64,
+    pub max_neighbour_mm: f64,
+    pub knocked_over: usize,
+    pub failed: usize,
+}
+
+/// `n` pick-and-place moves by the calibrated arm (planner → command layer →
+/// Robix → the twin's driver), four pieces touring all 64 squares.
+///
+/// # Errors
+/// Calibration failed.
+pub fn placement(scene: &Scene, n: usize) -> Result<Placement, String> {
+    use shakmaty::{Move, Role};
+    let cal = crate::rig::calibrate_robot(scene, scene.seed).map_err(|e| e.to_string())?;
+    let mut arm = crate::rig::RobotArm::new(scene, cal);
+    let mut board: Board = "8/8/8/3k4/8/2N1Q3/8/P7"
+        .parse()
+        .map_err(|e| format!("{e:?}"))?;
+    let mut world = World::new(scene, &board, scene.seed);
+    world.settle(1.0);
+    let tour: Vec<Square> = (0..64)
+        .map(|i| {
+            // Boustrophedon over the board, so every square is visited.
+            let r = i / 8;
+            let f = if r % 2 == 0 { i % 8 } else { 7 - i % 8 };
+            Square::from_coords(shakmaty::File::new(f as u32), shakmaty::Rank::new(r as u32))
+        })
+        .collect();
+    let (mut errs, mut failed, mut max_nb) = (Vec::with_capacity(n), 0usize, 0.0f64);
+    let mut next = 0usize;
+    let mut k = 0usize;
+    while errs.len() + failed < n {
+        let sources: Vec<Square> = board.occupied().into_iter().collect();
+        if sources.is_empty() {
+            break;
+        }
+        let from = sources[k % sources.len()];
+        k += 1;
+        while board.piece_at(tour[next % 64]).is_some() {
+            next += 1;
+        }
+        let to = tour[next % 64];
+        next += 1;
+        let role = board.piece_at(from).map_or(Role::Pawn, |p| p.role);
+        let mv = Move::Normal {
+            role,
+            from,
+            capture: None,
+            to,
+            promotion: None,
+        };
+        let Some(moved) = world.piece_on(from) else {
+            failed += 1;
+            continue;
+        };
+        let before: Vec<[f64; 3]> = (0..world.pieces.len())
+            .map(|i| world.piece_pose_mm(i).0)
+            .collect();
+        let script = match arm.script_for(&board, &mv) {
+            Ok(s) => s,
+            Err(_) => {
+                failed += 1;
+                continue;
+            }
+        };
+        if arm.run_on(&mut world, &script).is_err() {
+            failed += 1;
+            continue;
+        }
+        world.settle(1.0);
+        for (i, b) in before.iter().enumerate() {
+            if i != moved {
+                let a = world.piece_pose_mm(i).0;
+                let d = (a[0] - b[0]).hypot(a[1] - b[1]);
+                if std::env::var_os("MARINEBLUE_DEBUG").is_some() && d > 1.0 {
+                    eprintln!(
+                        "move {from}->{to}: neighbour {:?} pushed {d:.2} mm",
+                        world.pieces[i].piece
+                    );
+                }
+                max_nb = max_nb.max(d);
+            }
+        }
+        if world.location(moved) == crate::sim::Location::Square(to) {
+            let e = world.offset_from_square_mm(moved, to);
+            if std::env::var_os("MARINEBLUE_DEBUG").is_some() && e > 2.0 {
+                eprintln!("move {from}->{to} ({role:?}): {e:.2} mm");
+            }
+            errs.push(e);
+            let p = board.remove_piece_at(from);
+            if let Some(p) = p {
+                board.set_piece_at(to, p);
+            }
+        } else {
+            if std::env::var_os("MARINEBLUE_DEBUG").is_some() {
+                eprintln!(
+                    "move {from}->{to} ({role:?}) failed: piece at {:?}, {:?}",
+                    world.piece_pose_mm(moved),
+                    world.location(moved)
+                );
+            }
+            failed += 1;
+            board = world.true_board();
+        }
+    }
+    let max = errs.iter().cloned().fold(0.0, f64::max);
+    let mean = errs.iter().sum::<f64>() / errs.len().max(1) as f64;
+    Ok(Placement {
+        moves: errs.len() + failed,
+        max_mm: max,
+        mean_mm: mean,
+        max_neighbour_mm: max_nb,
+        knocked_over: world.knocked_over(),
+        failed,
+    })
 }

@@ -51,3 +51,185 @@ pub fn calibrate_vision(scene: &Scene, seed: u64) -> Result<VisionCalibration, R
         vision_settings(scene),
     )?)
 }
+
+// ── Robot control in the twin ───────────────────────────────────────────
+
+use crate::robot::calibration::{self as robot_cal, CalibrationPlan, RobotCalibration};
+use crate::robot::command::{CommandLayer, Gripper};
+use crate::robot::planner::{self, Graveyards, Layout};
+use crate::robot::robix::{Dialect, Interpreter, RobixError};
+use crate::robot::{kinematics, nominal};
+use crate::sim::driver::SimDriver;
+use crate::sim::instruments::{SimBench, APPROACH_UNITS};
+
+/// The piece set and board drawing as robot control knows them.
+pub fn robot_layout(scene: &Scene) -> Layout {
+    use shakmaty::Role;
+    let p = &scene.pieces;
+    let roles = [
+        Role::Pawn,
+        Role::Knight,
+        Role::Bishop,
+        Role::Rook,
+        Role::Queen,
+        Role::King,
+    ];
+    Layout {
+        white_slots_mm: scene.graveyard.white.slots_mm(),
+        black_slots_mm: scene.graveyard.black.slots_mm(),
+        white_reserve_mm: scene.graveyard.white_reserve_queen_mm,
+        black_reserve_mm: scene.graveyard.black_reserve_queen_mm,
+        square_mm: scene.board.square_mm,
+        heights_mm: roles.map(|r| p.shape(r).height_mm),
+        diameters_mm: roles.map(|r| p.shape(r).diameter_mm),
+        grip_below_top_mm: scene.arm.gripper.grip_below_top_mm,
+        carry_clearance_mm: scene.arm.carry_clearance_mm,
+    }
+}
+
+/// The gripper's datasheet figures.
+pub fn robot_gripper(scene: &Scene) -> Gripper {
+    let g = &scene.arm.gripper;
+    Gripper {
+        opening_at_zero_deg_mm: g.opening_at_zero_deg_mm,
+        opening_mm_per_deg: g.opening_mm_per_deg,
+        open_mm: 30.0,
+        open_margin_mm: 10.0,
+        squeeze_mm: 4.0,
+    }
+}
+
+/// Where the arm starts (parked), units.
+pub fn start_units(scene: &Scene) -> [i32; 5] {
+    scene.arm.start_units.map(|u| u.round() as i32)
+}
+
+/// The calibration plan from the drawings: limits, corner squares, protractor
+/// positions, park pose, and nominal IK starts for jogging.
+pub fn robot_plan(scene: &Scene) -> CalibrationPlan {
+    let nominal_arm = nominal::arm_model(scene);
+    let layout = robot_layout(scene);
+    let corner_squares_board_mm =
+        robot_cal::CORNERS.map(|sq| nominal::square_center_board(scene, sq));
+    let z = layout.grasp_height(shakmaty::Role::Pawn);
+    let jog_starts = corner_squares_board_mm.map(|p| {
+        let r = crate::sim::reach::robot_from_board(scene, p);
+        match nominal_arm.solve(r, z) {
+            kinematics::IkResult::Reachable(s) => nominal::units_for_joints(scene, &s.joints_deg),
+            _ => [0; 4],
+        }
+    });
+    CalibrationPlan {
+        plane_height_mm: scene.arm.plane_height_mm,
+        min_units: scene.arm.servos.iter().map(|s| s.min_units).collect(),
+        max_units: scene.arm.servos.iter().map(|s| s.max_units).collect(),
+        corner_squares_board_mm,
+        protractor_units: (-4..=4).map(|k| k * 300).collect(),
+        park_units: start_units(scene),
+        approach_units: APPROACH_UNITS,
+        jog_starts,
+    }
+}
+
+/// Calibrates the robot in the twin (an empty board; the instruments of `sim::instruments`).
+///
+/// # Errors
+/// A fit or a corner failed.
+pub fn calibrate_robot(
+    scene: &Scene,
+    seed: u64,
+) -> Result<RobotCalibration, robot_cal::RobotCalibrationError> {
+    let mut world = World::new(scene, &Board::empty(), seed);
+    let plan = robot_plan(scene);
+    let mut bench = SimBench {
+        world: &mut world,
+        commands: 0,
+    };
+    robot_cal::calibrate(&mut bench, &plan)
+}
+
+/// Why the arm could not play a move.
+#[derive(Debug, thiserror::Error)]
+pub enum ArmError {
+    #[error(transparent)]
+    Plan(#[from] planner::PlanError),
+    #[error(transparent)]
+    Command(#[from] crate::robot::command::CommandError),
+    #[error(transparent)]
+    Script(#[from] RobixError),
+}
+
+/// Robot control for the twin: planner → command layer → Robix → a driver.
+pub struct RobotArm {
+    pub commands: CommandLayer,
+    pub layout: Layout,
+    pub graves: Graveyards,
+    pub interpreter: Interpreter,
+    /// Script of the last move (for `--driver print` style records).
+    pub last_script: String,
+}
+
+impl RobotArm {
+    pub fn new(scene: &Scene, calibration: RobotCalibration) -> RobotArm {
+        let start = start_units(scene);
+        let mut interpreter = Interpreter::new(Dialect::Lpt);
+        interpreter.set_targets(&start);
+        RobotArm {
+            commands: CommandLayer::new(calibration, robot_gripper(scene), start),
+            layout: robot_layout(scene),
+            graves: Graveyards::default(),
+            interpreter,
+            last_script: String::new(),
+        }
+    }
+
+    /// The script that plays `mv` on `board` (updates the graveyard bookkeeping).
+    ///
+    /// # Errors
+    /// Planning or an unreachable pose.
+    pub fn script_for(&mut self, board: &Board, mv: &shakmaty::Move) -> Result<String, ArmError> {
+        let transfers = planner::transfers(board, mv, &mut self.graves)?;
+        self.script_for_transfers(&transfers)
+    }
+
+    /// The script for explicit transfers.
+    ///
+    /// # Errors
+    /// An unreachable pose.
+    pub fn script_for_transfers(
+        &mut self,
+        transfers: &[planner::Transfer],
+    ) -> Result<String, ArmError> {
+        let cal = self.commands.calibration.clone();
+        let steps = planner::steps(transfers, &self.layout, &|p| cal.robot_point(p));
+        let mut script = self.commands.preamble();
+        script.push_str(&self.commands.script(&steps)?);
+        Ok(script)
+    }
+
+    /// Plays `mv` through a driver.
+    ///
+    /// # Errors
+    /// Planning, an unreachable pose, or a script/driver error.
+    pub fn play(
+        &mut self,
+        board: &Board,
+        mv: &shakmaty::Move,
+        driver: &mut dyn crate::robot::driver::ServoDriver,
+    ) -> Result<(), ArmError> {
+        let script = self.script_for(board, mv)?;
+        self.interpreter.run(&script, driver)?;
+        self.last_script = script;
+        Ok(())
+    }
+
+    /// Runs a script on the twin.
+    ///
+    /// # Errors
+    /// A script or driver error.
+    pub fn run_on(&mut self, world: &mut World, script: &str) -> Result<(), ArmError> {
+        let mut d = SimDriver::new(world);
+        self.interpreter.run(script, &mut d)?;
+        Ok(())
+    }
+}

@@ -141,11 +141,11 @@ impl ArmModel {
         ArmModel {
             l1_mm: 130.0,
             l2_mm: 145.0,
-            l3_mm: 40.0,
-            l4_mm: 61.0,
-            gripper_length_mm: 22.0,
-            plane_height_mm: 59.0,
-            joints: [j(-45.0), j(45.0), j(75.0), j(20.0)],
+            l3_mm: 30.0,
+            l4_mm: 80.0,
+            gripper_length_mm: 30.0,
+            plane_height_mm: 80.0,
+            joints: [j(-45.0), j(45.0), j(75.0), j(0.0)],
             gamma_step_deg: 5.0,
         }
     }
@@ -183,6 +183,45 @@ impl ArmModel {
     /// Inverse kinematics for a grasp point at `xy_mm` (robot frame) and height `z_mm`.
     /// Never panics, never returns NaN: bad input is [`IkResult::Unreachable`].
     pub fn solve(&self, xy_mm: [f64; 2], z_mm: f64) -> IkResult {
+        self.solve_constrained(xy_mm, z_mm, None)
+    }
+
+    /// As [`ArmModel::solve`] with the approach angle and elbow fixed: a vertical
+    /// move keeps the same servo set all the way down (the paper's Figures 6–7).
+    /// Where the kept angle cannot reach (the effective length changed with
+    /// α), the nearest approach angle that can, in 0.5° steps up to ±45°.
+    pub fn solve_keeping(
+        &self,
+        xy_mm: [f64; 2],
+        z_mm: f64,
+        gamma_deg: f64,
+        elbow: Elbow,
+    ) -> IkResult {
+        let first = self.solve_constrained(xy_mm, z_mm, Some((gamma_deg, elbow)));
+        if first.is_reachable() {
+            return first;
+        }
+        for k in 1..=90 {
+            for sign in [1.0, -1.0] {
+                let r = self.solve_constrained(
+                    xy_mm,
+                    z_mm,
+                    Some((gamma_deg + sign * 0.5 * k as f64, elbow)),
+                );
+                if r.is_reachable() {
+                    return r;
+                }
+            }
+        }
+        self.solve(xy_mm, z_mm)
+    }
+
+    fn solve_constrained(
+        &self,
+        xy_mm: [f64; 2],
+        z_mm: f64,
+        keep: Option<(f64, Elbow)>,
+    ) -> IkResult {
         let d = xy_mm[0].hypot(xy_mm[1]);
         let unreachable = |min: f64, max: f64| IkResult::Unreachable {
             distance_mm: if d.is_finite() { d } else { f64::MAX },
@@ -217,8 +256,11 @@ impl ArmModel {
         let n = (360.0 / step).ceil() as usize;
         let mut best: Option<Solution> = None;
         let mut least_excess: Option<(f64, u8)> = None;
-        for k in 0..n {
-            let g = -180.0 + k as f64 * step;
+        let gammas: Vec<f64> = match keep {
+            Some((g, _)) => vec![g],
+            None => (0..n).map(|k| -180.0 + k as f64 * step).collect(),
+        };
+        for g in gammas {
             let gr = g.to_radians();
             let wx = xy_mm[0] - l * gr.cos();
             let wy = xy_mm[1] - l * gr.sin();
@@ -227,6 +269,9 @@ impl ArmModel {
                 continue;
             }
             for elbow in [Elbow::Left, Elbow::Right] {
+                if keep.is_some_and(|(_, e)| e != elbow) {
+                    continue;
+                }
                 let t2 = match elbow {
                     Elbow::Left => c.acos(),
                     Elbow::Right => -c.acos(),

@@ -3,7 +3,10 @@
 //! it never reads the simulator. The only thing that crosses into a driver
 //! is native-command text.
 
+pub mod calibration;
+pub mod command;
 pub mod driver;
 pub mod kinematics;
 pub mod nominal;
+pub mod planner;
 pub mod robix;

@@ -123,19 +123,31 @@ pub struct SimArm {
     clock_s: f64,
 }
 
+/// The palm ends this far above the grasp point, mm: above the top of a held
+/// piece (held `grip_below_top_mm` under its top), with 6 mm to spare for the
+/// palm's tilt.
+fn palm_clearance(g: &ArmGeometry) -> f64 {
+    g.gripper.grip_below_top_mm + 6.0
+}
+
+/// Length of the palm from the end of segment 4 along the gripper, mm.
+fn palm_length(g: &ArmGeometry) -> f64 {
+    (g.h_mm - palm_clearance(g)).max(1.0)
+}
+
 /// Half extents (mm) of the arm's parts, in body order.
 fn part_half_extents(g: &ArmGeometry) -> [[f64; 3]; 8] {
     let w = g.width_mm / 2.0;
     let t = SEGMENT_THICKNESS_MM / 2.0;
     let gr = &g.gripper;
-    let finger_len = gr.finger_length_mm + 4.0;
+    let finger_len = gr.finger_length_mm + palm_clearance(g);
     [
         [w, w, g.plane_mm / 2.0],
         [g.l[0] / 2.0, w, t],
         [g.l[1] / 2.0, w, t],
         [g.l[2] / 2.0, w, t],
         [g.l[3] / 2.0, w, t],
-        [t, w, (g.h_mm - 4.0).max(1.0) / 2.0],
+        [t, w, palm_length(g) / 2.0],
         [
             gr.finger_width_mm / 2.0,
             gr.finger_thickness_mm / 2.0,
@@ -253,11 +265,11 @@ impl SimArm {
         let across = tilt * Vector::Y;
         let seg4 = Pose::from_parts(j3v + along4 * m(g.l[3] / 2.0), tilt);
         let end4 = j3v + along4 * m(g.l[3]);
-        let palm = Pose::from_parts(end4 + down * m((g.h_mm - 4.0).max(1.0) / 2.0), tilt);
+        let palm = Pose::from_parts(end4 + down * m(palm_length(g) / 2.0), tilt);
         let grasp = end4 + down * m(g.h_mm);
         let gr = &g.gripper;
-        let finger_len = gr.finger_length_mm + 4.0;
-        let finger_centre = grasp + down * m(finger_len / 2.0 - 4.0);
+        let finger_len = gr.finger_length_mm + palm_clearance(g);
+        let finger_centre = grasp + down * m(finger_len / 2.0 - palm_clearance(g));
         let off = m(p.opening_mm / 2.0 + gr.finger_thickness_mm / 2.0);
         let fa = Pose::from_parts(finger_centre + across * off, tilt);
         let fb = Pose::from_parts(finger_centre - across * off, tilt);

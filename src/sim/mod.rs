@@ -10,6 +10,7 @@ pub mod controller;
 pub mod driver;
 pub mod frames;
 pub mod hand;
+pub mod instruments;
 pub mod reach;
 pub mod scripted;
 pub mod servo;

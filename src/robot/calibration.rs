@@ -1,0 +1,336 @@
+//! Robot calibration, the paper's three parts:
+//!
+//! 1. **Segment lengths**, as a person measures them with a ruler.
+//! 2. **Angle ↔ servo maps**: per servo, joint angles read by a protractor at
+//!    several positions, each approached once from below and once from
+//!    above, fitted by least squares with a cubic per direction — so the two
+//!    maps carry the dead band and the gear backlash of each side, and the
+//!    command layer picks the map of the direction it is moving in.
+//! 3. **The board by training**: the arm is jogged over the four corner
+//!    squares; every square (and the graveyard, in the board's own frame) is
+//!    then mapped by the affine transform that best fits those four.
+//!
+//! The measurements come through [`CalibrationBench`], which a real session
+//! (a person with a ruler, a protractor and an eye) implements as well as the
+//! twin's simulated instruments. The result is a TOML file the robot loads.
+
+use std::path::Path;
+
+use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+use shakmaty::Square;
+
+use super::kinematics::{ArmModel, JointRange};
+
+/// Where the measurements come from.
+pub trait CalibrationBench {
+    /// l1, l2, l3, l4 and the gripper length h, mm, as measured.
+    fn measure_lengths(&mut self) -> [f64; 5];
+    /// Sends servo `servo` (0-based) to `units`, approached from below
+    /// (`from_below`) or from above, and reads its joint angle, degrees.
+    fn protractor(&mut self, servo: usize, units: i32, from_below: bool) -> f64;
+    /// Jogs the arm until the operator sees the grasp point over the centre of
+    /// `square` at grasp height, starting from `start` units; returns the
+    /// servo units of that pose (servos 1–4).
+    fn jog_over(&mut self, square: Square, start: [i32; 4]) -> [i32; 4];
+}
+
+/// units → angle: a + b·u + c·u² + d·u³ with u in units/1400.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ServoMap {
+    pub coefficients: [f64; 4],
+    /// RMS residual of the fit, degrees.
+    pub rms_deg: f64,
+}
+
+impl ServoMap {
+    pub fn angle_deg(&self, units: f64) -> f64 {
+        let u = units / 1400.0;
+        let [a, b, c, d] = self.coefficients;
+        a + u * (b + u * (c + u * d))
+    }
+
+    /// Units that give `angle_deg` (Newton on the monotonic fit), rounded.
+    pub fn units_for(&self, angle_deg: f64) -> Option<i32> {
+        let [_, b, c, d] = self.coefficients;
+        let mut u = (angle_deg - self.coefficients[0]) / b * 1400.0;
+        for _ in 0..40 {
+            let x = u / 1400.0;
+            let f = self.angle_deg(u) - angle_deg;
+            let df = (b + 2.0 * c * x + 3.0 * d * x * x) / 1400.0;
+            if df == 0.0 || !df.is_finite() {
+                return None;
+            }
+            let step = f / df;
+            u -= step;
+            if step.abs() < 1e-6 {
+                break;
+            }
+        }
+        (u.is_finite() && u.abs() < 1e6).then(|| u.round() as i32)
+    }
+
+    /// Least-squares cubic through (units, angle) pairs.
+    pub fn fit(points: &[(f64, f64)]) -> Option<ServoMap> {
+        if points.len() < 4 {
+            return None;
+        }
+        let a = DMatrix::from_fn(points.len(), 4, |r, c| {
+            (points[r].0 / 1400.0).powi(c as i32)
+        });
+        let y = DVector::from_iterator(points.len(), points.iter().map(|p| p.1));
+        let sol = a.clone().svd(true, true).solve(&y, 1e-12).ok()?;
+        let res = &a * &sol - &y;
+        let rms = (res.norm_squared() / points.len() as f64).sqrt();
+        Some(ServoMap {
+            coefficients: [sol[0], sol[1], sol[2], sol[3]],
+            rms_deg: rms,
+        })
+    }
+}
+
+/// Everything robot control knows about its arm and board.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotCalibration {
+    /// l1, l2, l3, l4, h, mm.
+    pub lengths_mm: [f64; 5],
+    pub plane_height_mm: f64,
+    /// Servos 1–5, for positions reached moving up (units increasing).
+    pub maps: Vec<ServoMap>,
+    /// The same, reached moving down.
+    pub maps_down: Vec<ServoMap>,
+    /// Controller limits per servo, units.
+    pub min_units: Vec<i32>,
+    pub max_units: Vec<i32>,
+    /// Trained grasp-point positions over a1, h1, h8, a8, robot frame, mm.
+    pub corners_mm: [[f64; 2]; 4],
+    /// robot ← board affine map (mm, board frame of the drawing), row-major 2×3.
+    pub robot_from_board: [f64; 6],
+    /// Where the arm parks, units (servos 1–5): out of the camera's view of the board.
+    pub park_units: [i32; 5],
+    /// Jogging and protractor readings approach by this many units.
+    pub approach_units: i32,
+}
+
+/// Why calibration could not be done or loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum RobotCalibrationError {
+    #[error("{path}: cannot read the robot calibration: {source}")]
+    Read {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("{path}: not a robot calibration: {message}")]
+    Parse { path: String, message: String },
+    #[error("servo {servo}: the angle measurements do not fit a map")]
+    Fit { servo: usize },
+    #[error("corner {square}: not reachable with the fitted maps")]
+    Corner { square: String },
+}
+
+impl RobotCalibration {
+    /// Loads a calibration file.
+    ///
+    /// # Errors
+    /// Unreadable or malformed file (with its path).
+    pub fn load(path: &Path) -> Result<RobotCalibration, RobotCalibrationError> {
+        let p = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| RobotCalibrationError::Read {
+            path: p.clone(),
+            source,
+        })?;
+        toml::from_str(&text).map_err(|e| RobotCalibrationError::Parse {
+            path: p,
+            message: e.to_string(),
+        })
+    }
+
+    /// Writes it as TOML.
+    ///
+    /// # Errors
+    /// The file cannot be written.
+    pub fn save(&self, path: &Path) -> std::io::Result<()> {
+        let text = toml::to_string_pretty(self).map_err(std::io::Error::other)?;
+        std::fs::write(
+            path,
+            format!(
+                "# marineblue robot calibration (written by `marineblue calibrate robot`)\n{text}"
+            ),
+        )
+    }
+
+    /// The arm model: measured lengths, joint travel from the fitted maps.
+    pub fn arm_model(&self) -> ArmModel {
+        let range = |i: usize| {
+            let m = &self.maps[i];
+            let lo = m.angle_deg(self.min_units[i] as f64);
+            let hi = m.angle_deg(self.max_units[i] as f64);
+            JointRange {
+                min_deg: lo.min(hi),
+                max_deg: lo.max(hi),
+                mid_deg: m.angle_deg(0.0),
+            }
+        };
+        let l = self.lengths_mm;
+        ArmModel {
+            l1_mm: l[0],
+            l2_mm: l[1],
+            l3_mm: l[2],
+            l4_mm: l[3],
+            gripper_length_mm: l[4],
+            plane_height_mm: self.plane_height_mm,
+            joints: [range(0), range(1), range(2), range(3)],
+            gamma_step_deg: 5.0,
+        }
+    }
+
+    /// Units for joint angles (servos 1–4); `None` if a map cannot be inverted.
+    pub fn units_for_joints(&self, joints_deg: &[f64; 4]) -> Option<[i32; 4]> {
+        let mut u = [0; 4];
+        for i in 0..4 {
+            u[i] = self.maps[i].units_for(joints_deg[i])?;
+        }
+        Some(u)
+    }
+
+    /// Units for a joint angle of servo `i` when it comes from `current`:
+    /// the up-map if that means moving up, else the down-map.
+    pub fn units_directional(&self, i: usize, angle_deg: f64, current: i32) -> Option<i32> {
+        let up = self.maps[i].units_for(angle_deg)?;
+        if up >= current {
+            return Some(up);
+        }
+        let down = self
+            .maps_down
+            .get(i)
+            .unwrap_or(&self.maps[i])
+            .units_for(angle_deg)?;
+        Some(if down <= current { down } else { up })
+    }
+
+    /// A board-frame point (mm, from the board's drawing) in the robot frame.
+    pub fn robot_point(&self, board_mm: [f64; 2]) -> [f64; 2] {
+        let m = self.robot_from_board;
+        [
+            m[0] * board_mm[0] + m[1] * board_mm[1] + m[2],
+            m[3] * board_mm[0] + m[4] * board_mm[1] + m[5],
+        ]
+    }
+}
+
+/// Inputs of a calibration run that are not measurements.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CalibrationPlan {
+    pub plane_height_mm: f64,
+    pub min_units: Vec<i32>,
+    pub max_units: Vec<i32>,
+    /// The board's drawing: centres of a1, h1, h8, a8 in the board frame, mm.
+    pub corner_squares_board_mm: [[f64; 2]; 4],
+    /// Protractor positions per servo.
+    pub protractor_units: Vec<i32>,
+    pub park_units: [i32; 5],
+    pub approach_units: i32,
+    /// Where to start jogging for each corner (nominal IK), units.
+    pub jog_starts: [[i32; 4]; 4],
+}
+
+/// Corner squares in training order.
+pub const CORNERS: [Square; 4] = [Square::A1, Square::H1, Square::H8, Square::A8];
+
+/// Runs the three parts.
+///
+/// # Errors
+/// A servo whose readings do not fit, or a trained corner the fitted model cannot reach.
+pub fn calibrate(
+    bench: &mut dyn CalibrationBench,
+    plan: &CalibrationPlan,
+) -> Result<RobotCalibration, RobotCalibrationError> {
+    let lengths = bench.measure_lengths();
+    let mut maps = Vec::with_capacity(5);
+    let mut maps_down = Vec::with_capacity(5);
+    for servo in 0..5 {
+        for (from_below, out) in [(true, &mut maps), (false, &mut maps_down)] {
+            let pts: Vec<(f64, f64)> = plan
+                .protractor_units
+                .iter()
+                .map(|u| (*u as f64, bench.protractor(servo, *u, from_below)))
+                .collect();
+            out.push(ServoMap::fit(&pts).ok_or(RobotCalibrationError::Fit { servo: servo + 1 })?);
+        }
+    }
+    let mut cal = RobotCalibration {
+        lengths_mm: lengths,
+        plane_height_mm: plan.plane_height_mm,
+        maps,
+        maps_down,
+        min_units: plan.min_units.clone(),
+        max_units: plan.max_units.clone(),
+        corners_mm: [[0.0; 2]; 4],
+        robot_from_board: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+        park_units: plan.park_units,
+        approach_units: plan.approach_units,
+    };
+    let arm = cal.arm_model();
+    for (k, sq) in CORNERS.iter().enumerate() {
+        let u = bench.jog_over(*sq, plan.jog_starts[k]);
+        let joints = [0, 1, 2].map(|i| cal.maps[i].angle_deg(u[i] as f64));
+        let alpha = cal.maps[3].angle_deg(u[3] as f64);
+        let p = arm.forward([joints[0], joints[1], joints[2], alpha]);
+        if !p.iter().all(|v| v.is_finite()) {
+            return Err(RobotCalibrationError::Corner {
+                square: sq.to_string(),
+            });
+        }
+        cal.corners_mm[k] = [p[0], p[1]];
+    }
+    cal.robot_from_board = fit_affine(&plan.corner_squares_board_mm, &cal.corners_mm);
+    Ok(cal)
+}
+
+/// Least-squares affine map from `src` to `dst` (row-major 2×3).
+pub fn fit_affine(src: &[[f64; 2]; 4], dst: &[[f64; 2]; 4]) -> [f64; 6] {
+    let mut ata = Matrix3::zeros();
+    let mut atx = Vector3::zeros();
+    let mut aty = Vector3::zeros();
+    for (s, d) in src.iter().zip(dst) {
+        let a = Vector3::new(s[0], s[1], 1.0);
+        ata += a * a.transpose();
+        atx += a * d[0];
+        aty += a * d[1];
+    }
+    let inv = ata.try_inverse().unwrap_or_else(Matrix3::identity);
+    let x = inv * atx;
+    let y = inv * aty;
+    [x[0], x[1], x[2], y[0], y[1], y[2]]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cubic_fit_recovers_a_cubic_and_inverts() {
+        let truth = |u: f64| -44.2 + 0.059 * u + 1.2 * (u / 1400.0).powi(3);
+        let pts: Vec<(f64, f64)> = (-6..=6)
+            .map(|k| k as f64 * 200.0)
+            .map(|u| (u, truth(u)))
+            .collect();
+        let m = ServoMap::fit(&pts).unwrap();
+        assert!(m.rms_deg < 1e-9);
+        assert_eq!(m.units_for(truth(777.0)), Some(777));
+    }
+
+    #[test]
+    fn affine_fit_of_a_rotation() {
+        let src = [[15.0, 15.0], [225.0, 15.0], [225.0, 225.0], [15.0, 225.0]];
+        let dst = src.map(|p| [340.0 - p[1], p[0] - 120.0]);
+        let m = fit_affine(&src, &dst);
+        for (a, b) in [m[0], m[1], m[2], m[3], m[4], m[5]]
+            .iter()
+            .zip([0.0, -1.0, 340.0, 1.0, 0.0, -120.0])
+        {
+            assert!((a - b).abs() < 1e-9);
+        }
+    }
+}
