@@ -83,6 +83,20 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Write the Robix script that plays a move (planner + command layer).
+    Plan {
+        /// The position (FEN).
+        #[arg(long)]
+        fen: String,
+        /// The move (UCI, e.g. e4d5).
+        #[arg(long = "move")]
+        mv: String,
+        /// A robot calibration (default: calibrate in the scene's twin first).
+        #[arg(long)]
+        calibration: Option<PathBuf>,
+        #[arg(long, default_value = marineblue::scene::DEFAULT_SCENE_PATH)]
+        scene: PathBuf,
+    },
     /// Run a Robix script against a driver.
     Robix {
         /// The script file.
@@ -114,6 +128,15 @@ enum Command {
 
 #[derive(Subcommand)]
 enum CalibrateWhat {
+    /// Robot: segment lengths, two-direction servo maps, the board by corner training.
+    Robot {
+        #[arg(long, default_value = marineblue::scene::DEFAULT_SCENE_PATH)]
+        scene: PathBuf,
+        #[arg(long)]
+        seed: Option<u64>,
+        #[arg(long, default_value = "out/robot.toml")]
+        out: PathBuf,
+    },
     /// Vision: class colour domains, orientation and thresholds from a frame of the start position.
     Vision {
         #[arg(long, default_value = marineblue::scene::DEFAULT_SCENE_PATH)]
@@ -221,6 +244,57 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             );
             Ok(ExitCode::SUCCESS)
         }
+        Command::Calibrate {
+            what: CalibrateWhat::Robot { scene, seed, out },
+        } => {
+            let scene = load_scene(&scene)?;
+            let cal = marineblue::rig::calibrate_robot(&scene, seed.unwrap_or(scene.seed))?;
+            if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+                std::fs::create_dir_all(dir)
+                    .with_context(|| format!("cannot create {}", dir.display()))?;
+            }
+            cal.save(&out)
+                .with_context(|| format!("cannot write {}", out.display()))?;
+            let rms: Vec<String> = cal
+                .maps
+                .iter()
+                .map(|m| format!("{:.3}", m.rms_deg))
+                .collect();
+            println!(
+                "{}: servo map fit rms {}°; corners a1 h1 h8 a8 at {:?} mm (robot frame)",
+                out.display(),
+                rms.join(" "),
+                cal.corners_mm.map(|c| [c[0].round(), c[1].round()])
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Plan {
+            fen,
+            mv,
+            calibration,
+            scene,
+        } => {
+            use shakmaty::Position;
+            let scene = load_scene(&scene)?;
+            let pos: shakmaty::Chess = fen
+                .parse::<shakmaty::fen::Fen>()
+                .map_err(|e| anyhow::anyhow!("--fen {fen:?}: {e}"))?
+                .into_position(shakmaty::CastlingMode::Standard)
+                .map_err(|e| anyhow::anyhow!("--fen {fen:?}: {e}"))?;
+            let m = shakmaty::uci::UciMove::from_ascii(mv.as_bytes())
+                .map_err(|e| anyhow::anyhow!("--move {mv:?}: {e}"))?
+                .to_move(&pos)
+                .map_err(|e| anyhow::anyhow!("--move {mv:?}: not legal here: {e}"))?;
+            let cal = match calibration {
+                Some(p) => marineblue::robot::calibration::RobotCalibration::load(&p)?,
+                None => marineblue::rig::calibrate_robot(&scene, scene.seed)?,
+            };
+            let mut arm = marineblue::rig::RobotArm::new(&scene, cal);
+            let script = arm.script_for(pos.board(), &m)?;
+            println!("# {mv} in {fen}");
+            print!("{script}");
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Vision {
             frame,
             scene,
@@ -296,6 +370,19 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                         sq, report.vision_frames
                     );
                     println!("vision_move_accuracy     {mv:.4}");
+                }
+                println!("ik_us_per_solve          {:.2}", report.ik_us_per_solve);
+                println!(
+                    "robix_commands_per_s     {:.0}",
+                    report.robix_commands_per_s
+                );
+                if let (Some(mx), Some(mean)) = (report.placement_max_mm, report.placement_mean_mm)
+                {
+                    println!(
+                        "placement_max_mm         {mx:.2}  ({} moves, {} failed)",
+                        report.placement_moves, report.placement_failed_moves
+                    );
+                    println!("placement_mean_mm        {mean:.2}");
                 }
                 match report.render_ms_per_frame {
                     Some(ms) => println!(

@@ -3,6 +3,7 @@
 mod cli;
 mod render;
 mod robix;
+mod robot;
 mod scenes;
 mod support;
 mod vision;
