@@ -10,3 +10,4 @@ pub mod kinematics;
 pub mod nominal;
 pub mod planner;
 pub mod robix;
+pub mod serial;

@@ -5,6 +5,7 @@ mod render;
 mod robix;
 mod robot;
 mod scenes;
+mod serial;
 mod support;
 mod vision;
 mod world;
