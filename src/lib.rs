@@ -14,6 +14,7 @@
 //! See `ARCHITECTURE.md` for the module map and the data flow.
 
 pub mod bench;
+pub mod engine;
 pub mod pgn;
 pub mod render;
 pub mod rig;

@@ -117,6 +117,8 @@ enum Command {
         #[command(subcommand)]
         command: SceneCommand,
     },
+    /// The built-in engine as a UCI engine on stdin/stdout.
+    Uci,
     /// Benchmark figures.
     Bench {
         #[arg(long, default_value = marineblue::scene::DEFAULT_SCENE_PATH)]
@@ -312,6 +314,11 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             overlay,
             json,
         ),
+        Command::Uci => {
+            let stdin = std::io::stdin();
+            marineblue::engine::uci_server::serve(stdin.lock(), std::io::stdout().lock())?;
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Ik {
             square,
             xy,

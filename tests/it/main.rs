@@ -1,6 +1,7 @@
 //! The one integration-test binary (one link on two cores); modules by area.
 
 mod cli;
+mod engine;
 mod render;
 mod robix;
 mod robot;
