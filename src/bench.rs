@@ -35,6 +35,8 @@ pub struct BenchReport {
     pub vision_move_accuracy: Option<f64>,
     /// Frames read for the accuracy figures.
     pub vision_frames: usize,
+    /// Built-in engine search speed (fixed depth 7 on three positions), nodes per second.
+    pub engine_nodes_per_s: f64,
     /// One inverse-kinematics solve of a square including the γ sweep, µs.
     pub ik_us_per_solve: f64,
     /// Robix native commands parsed and dispatched to the recording driver per second.
@@ -73,6 +75,7 @@ pub fn run(scene: &Scene) -> Result<BenchReport, String> {
         vision_square_accuracy: v.as_ref().map(|v| v.1),
         vision_move_accuracy: v.as_ref().map(|v| v.2),
         vision_frames: v.as_ref().map_or(0, |v| v.3),
+        engine_nodes_per_s: engine_speed(),
         ik_us_per_solve: ik_us,
         robix_commands_per_s: robix_rate,
         placement_moves: p.as_ref().map_or(0, |p| p.moves),
@@ -380,4 +383,26 @@ pub fn placement(scene: &Scene, n: usize) -> Result<Placement, String> {
         knocked_over: world.knocked_over(),
         failed,
     })
+}
+
+fn engine_speed() -> f64 {
+    use crate::engine::{builtin::Builtin, Engine, Limits};
+    use shakmaty::{fen::Fen, CastlingMode, Chess};
+    let fens = [
+        "rnbqkbnr/pppppppp/8/8/8/8/PPPPPPPP/RNBQKBNR w KQkq - 0 1",
+        "r1bqkbnr/pppp1ppp/2n5/4p3/4P3/5N2/PPPP1PPP/RNBQKB1R w KQkq - 2 3",
+        "r3k2r/pppqbppp/2npbn2/4p3/4P3/2NPBN2/PPPQBPPP/R3K2R w KQkq - 0 1",
+    ];
+    let mut e = Builtin::new(Limits::default());
+    let (mut nodes, mut secs) = (0u64, 0.0);
+    for f in fens {
+        let Ok(fen) = f.parse::<Fen>() else { continue };
+        let Ok(pos) = fen.into_position::<Chess>(CastlingMode::Standard) else { continue };
+        let t = Instant::now();
+        if let Ok(r) = e.best_move(&pos, &[], &Limits { depth: Some(7), ..Limits::default() }) {
+            nodes += r.info.nodes;
+            secs += t.elapsed().as_secs_f64();
+        }
+    }
+    if secs > 0.0 { nodes as f64 / secs } else { 0.0 }
 }

@@ -119,6 +119,24 @@ enum Command {
     },
     /// The built-in engine as a UCI engine on stdin/stdout.
     Uci,
+    /// An engine match from varied openings (the regression games' first plies), colours alternating.
+    Match {
+        /// Engine A (e.g. builtin:movetime=100).
+        #[arg(long, default_value = "builtin:movetime=100")]
+        a: String,
+        /// Engine B.
+        #[arg(long, default_value = "uci:/usr/games/stockfish:UCI_LimitStrength=true:UCI_Elo=1500:Threads=1:movetime=100")]
+        b: String,
+        #[arg(long, default_value_t = 20)]
+        games: usize,
+        /// Plies of each regression game used as an opening.
+        #[arg(long, default_value_t = 6)]
+        opening_plies: usize,
+        #[arg(long, default_value_t = 240)]
+        max_plies: usize,
+        #[arg(long)]
+        json: bool,
+    },
     /// Benchmark figures.
     Bench {
         #[arg(long, default_value = marineblue::scene::DEFAULT_SCENE_PATH)]
@@ -314,6 +332,21 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             overlay,
             json,
         ),
+        Command::Match { a, b, games, opening_plies, max_plies, json } => {
+            let a: marineblue::engine::EngineSpec = a.parse()?;
+            let b: marineblue::engine::EngineSpec = b.parse()?;
+            let openings: Vec<(shakmaty::Chess, Vec<shakmaty::Move>)> = marineblue::pgn::parse(marineblue::bench::REGRESSION_PGN)?
+                .into_iter()
+                .map(|g| (g.start.clone(), g.moves.iter().take(opening_plies).copied().collect()))
+                .collect();
+            let r = marineblue::engine::tournament::play_match(&a, &b, games, &openings, max_plies)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&r)?);
+            } else {
+                println!("{} vs {}: +{} ={} -{}  score {:.1}/{} ({:.0} %), illegal or failed moves {}", r.a, r.b, r.a_wins, r.draws, r.a_losses, r.a_score * r.games as f64, r.games, r.a_score * 100.0, r.illegal_or_failed_moves);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Uci => {
             let stdin = std::io::stdin();
             marineblue::engine::uci_server::serve(stdin.lock(), std::io::stdout().lock())?;
@@ -378,6 +411,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     );
                     println!("vision_move_accuracy     {mv:.4}");
                 }
+                println!("engine_nodes_per_s       {:.0}", report.engine_nodes_per_s);
                 println!("ik_us_per_solve          {:.2}", report.ik_us_per_solve);
                 println!(
                     "robix_commands_per_s     {:.0}",

@@ -13,6 +13,7 @@
 
 pub mod builtin;
 pub mod cecp;
+pub mod tournament;
 pub mod uci;
 pub mod uci_server;
 
