@@ -397,12 +397,25 @@ fn engine_speed() -> f64 {
     let (mut nodes, mut secs) = (0u64, 0.0);
     for f in fens {
         let Ok(fen) = f.parse::<Fen>() else { continue };
-        let Ok(pos) = fen.into_position::<Chess>(CastlingMode::Standard) else { continue };
+        let Ok(pos) = fen.into_position::<Chess>(CastlingMode::Standard) else {
+            continue;
+        };
         let t = Instant::now();
-        if let Ok(r) = e.best_move(&pos, &[], &Limits { depth: Some(7), ..Limits::default() }) {
+        if let Ok(r) = e.best_move(
+            &pos,
+            &[],
+            &Limits {
+                depth: Some(7),
+                ..Limits::default()
+            },
+        ) {
             nodes += r.info.nodes;
             secs += t.elapsed().as_secs_f64();
         }
     }
-    if secs > 0.0 { nodes as f64 / secs } else { 0.0 }
+    if secs > 0.0 {
+        nodes as f64 / secs
+    } else {
+        0.0
+    }
 }

@@ -15,6 +15,7 @@
 
 pub mod bench;
 pub mod engine;
+pub mod game;
 pub mod pgn;
 pub mod render;
 pub mod rig;

@@ -21,10 +21,29 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Play a game in the twin (not built yet).
+    /// Play a game in the twin: the simulated human against the robot.
     Play {
         #[arg(long, default_value = marineblue::scene::DEFAULT_SCENE_PATH)]
         scene: PathBuf,
+        #[arg(long)]
+        seed: Option<u64>,
+        /// white or black.
+        #[arg(long, default_value = "black")]
+        robot_color: String,
+        #[arg(long, default_value = "builtin")]
+        robot_engine: String,
+        /// engine:SPEC or random.
+        #[arg(long, default_value = "engine:builtin:depth=2")]
+        human: String,
+        #[arg(long, default_value_t = 200)]
+        max_plies: usize,
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+        /// Store every frame the camera took under OUT/frames/.
+        #[arg(long)]
+        frames: bool,
+        #[arg(long)]
+        json: bool,
     },
     /// Render one overhead-camera frame of a position.
     Render {
@@ -125,7 +144,10 @@ enum Command {
         #[arg(long, default_value = "builtin:movetime=100")]
         a: String,
         /// Engine B.
-        #[arg(long, default_value = "uci:/usr/games/stockfish:UCI_LimitStrength=true:UCI_Elo=1500:Threads=1:movetime=100")]
+        #[arg(
+            long,
+            default_value = "uci:/usr/games/stockfish:UCI_LimitStrength=true:UCI_Elo=1500:Threads=1:movetime=100"
+        )]
         b: String,
         #[arg(long, default_value_t = 20)]
         games: usize,
@@ -208,13 +230,59 @@ fn parse_board(fen: &str) -> anyhow::Result<shakmaty::Board> {
 
 fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
-        Command::Play { scene } => {
-            let _scene = load_scene(&scene)?;
-            eprintln!(
-                "marineblue play: the game loop is not built yet (issues: camera, vision, robot control, engines, game).\n\
-                 What works now: `marineblue scene check`, `marineblue bench`."
-            );
-            Ok(ExitCode::from(3))
+        Command::Play {
+            scene,
+            seed,
+            robot_color,
+            robot_engine,
+            human,
+            max_plies,
+            out,
+            frames,
+            json,
+        } => {
+            let scene_path = scene.display().to_string();
+            let scene = load_scene(&scene)?;
+            let robot_color = match robot_color.as_str() {
+                "white" => shakmaty::Color::White,
+                "black" => shakmaty::Color::Black,
+                c => anyhow::bail!("--robot-color {c:?}: expected white or black"),
+            };
+            let cfg = marineblue::game::GameConfig {
+                seed: seed.unwrap_or(scene.seed),
+                scene,
+                scene_path,
+                robot_color,
+                robot_engine: robot_engine.parse()?,
+                human: human.parse().map_err(anyhow::Error::msg)?,
+                max_plies,
+                out: out.clone(),
+                save_frames: frames,
+            };
+            let report = marineblue::game::play(&cfg)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                println!(
+                    "{} ({}) after {} plies; robot moves {}, placement max {:.2} mm mean {:.2} mm; vision mismatches {}; unrecovered faults {}; {:.0} s simulated in {:.1} s",
+                    report.result, report.termination, report.plies, report.robot_moves, report.max_placement_error_mm,
+                    report.mean_placement_error_mm, report.vision_mismatches, report.unrecovered_faults, report.sim_seconds, report.wall_seconds
+                );
+                println!(
+                    "final position {}\nrecords: {}/game.pgn, {}/report.json",
+                    report.final_fen,
+                    out.display(),
+                    out.display()
+                );
+                for f in &report.faults {
+                    println!("fault at ply {}: {} — {}", f.ply, f.kind, f.message);
+                }
+            }
+            Ok(if report.unrecovered_faults == 0 {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            })
         }
         Command::Render {
             scene,
@@ -332,18 +400,43 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             overlay,
             json,
         ),
-        Command::Match { a, b, games, opening_plies, max_plies, json } => {
+        Command::Match {
+            a,
+            b,
+            games,
+            opening_plies,
+            max_plies,
+            json,
+        } => {
             let a: marineblue::engine::EngineSpec = a.parse()?;
             let b: marineblue::engine::EngineSpec = b.parse()?;
-            let openings: Vec<(shakmaty::Chess, Vec<shakmaty::Move>)> = marineblue::pgn::parse(marineblue::bench::REGRESSION_PGN)?
-                .into_iter()
-                .map(|g| (g.start.clone(), g.moves.iter().take(opening_plies).copied().collect()))
-                .collect();
-            let r = marineblue::engine::tournament::play_match(&a, &b, games, &openings, max_plies)?;
+            let openings: Vec<(shakmaty::Chess, Vec<shakmaty::Move>)> =
+                marineblue::pgn::parse(marineblue::bench::REGRESSION_PGN)?
+                    .into_iter()
+                    .map(|g| {
+                        (
+                            g.start.clone(),
+                            g.moves.iter().take(opening_plies).copied().collect(),
+                        )
+                    })
+                    .collect();
+            let r =
+                marineblue::engine::tournament::play_match(&a, &b, games, &openings, max_plies)?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&r)?);
             } else {
-                println!("{} vs {}: +{} ={} -{}  score {:.1}/{} ({:.0} %), illegal or failed moves {}", r.a, r.b, r.a_wins, r.draws, r.a_losses, r.a_score * r.games as f64, r.games, r.a_score * 100.0, r.illegal_or_failed_moves);
+                println!(
+                    "{} vs {}: +{} ={} -{}  score {:.1}/{} ({:.0} %), illegal or failed moves {}",
+                    r.a,
+                    r.b,
+                    r.a_wins,
+                    r.draws,
+                    r.a_losses,
+                    r.a_score * r.games as f64,
+                    r.games,
+                    r.a_score * 100.0,
+                    r.illegal_or_failed_moves
+                );
             }
             Ok(ExitCode::SUCCESS)
         }

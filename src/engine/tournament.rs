@@ -41,7 +41,13 @@ pub struct MatchReport {
 ///
 /// # Errors
 /// An engine cannot be started.
-pub fn play_match(a: &EngineSpec, b: &EngineSpec, games: usize, openings: &[(Chess, Vec<Move>)], max_plies: usize) -> Result<MatchReport, EngineError> {
+pub fn play_match(
+    a: &EngineSpec,
+    b: &EngineSpec,
+    games: usize,
+    openings: &[(Chess, Vec<Move>)],
+    max_plies: usize,
+) -> Result<MatchReport, EngineError> {
     let mut ea = a.open()?;
     let mut eb = b.open()?;
     let (mut w, mut d, mut l, mut bad) = (0, 0, 0, 0);
@@ -66,7 +72,14 @@ pub fn play_match(a: &EngineSpec, b: &EngineSpec, games: usize, openings: &[(Che
                 break ("1/2-1/2", "threefold repetition".to_string());
             }
             if pos.is_checkmate() {
-                break (if pos.turn() == Color::White { "0-1" } else { "1-0" }, "checkmate".into());
+                break (
+                    if pos.turn() == Color::White {
+                        "0-1"
+                    } else {
+                        "1-0"
+                    },
+                    "checkmate".into(),
+                );
             }
             if pos.is_stalemate() || pos.is_insufficient_material() || pos.halfmoves() >= 100 {
                 break ("1/2-1/2", "draw".into());
@@ -84,7 +97,10 @@ pub fn play_match(a: &EngineSpec, b: &EngineSpec, games: usize, openings: &[(Che
                 other => {
                     bad += 1;
                     let loser_white = pos.turn() == Color::White;
-                    break (if loser_white { "0-1" } else { "1-0" }, format!("forfeit: {:?}", other.map(|r| r.mv)));
+                    break (
+                        if loser_white { "0-1" } else { "1-0" },
+                        format!("forfeit: {:?}", other.map(|r| r.mv)),
+                    );
                 }
             }
         };
@@ -97,7 +113,13 @@ pub fn play_match(a: &EngineSpec, b: &EngineSpec, games: usize, openings: &[(Che
         } else {
             d += 1;
         }
-        results.push(GameResult { opening: (g / 2) % openings.len().max(1), a_is_white: a_white, result: result.into(), reason, plies: moves.len() });
+        results.push(GameResult {
+            opening: (g / 2) % openings.len().max(1),
+            a_is_white: a_white,
+            result: result.into(),
+            reason,
+            plies: moves.len(),
+        });
     }
     Ok(MatchReport {
         a: ea.name(),

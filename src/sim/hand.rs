@@ -14,7 +14,9 @@ use super::world::SimPiece;
 use crate::scene::Scene;
 
 const PALM_ABOVE_GRASP_MM: f64 = 32.0;
-const FINGER_THICKNESS_MM: f64 = 4.0;
+const FINGER_THICKNESS_MM: f64 = 3.0;
+/// Around a piece the fingers open to its diameter plus this, mm.
+const OPEN_MARGIN_MM: f64 = 8.0;
 const GRASP_BELOW_TOP_MM: f64 = 6.0;
 const GRIP_PAUSE_S: f64 = 0.15;
 
@@ -42,6 +44,8 @@ enum Leg {
         duration: f64,
     },
     Pause(f64),
+    /// Set the fingers' opening, mm.
+    Open(f64),
     Grip {
         piece: usize,
         yaw_delta: f64,
@@ -228,6 +232,8 @@ impl SimHand {
                 let place_z = 0.5 + grip_height;
                 let above_dst = [dst[0], dst[1], carry_z];
                 let at_dst = [dst[0], dst[1], place_z];
+                self.legs
+                    .push_back(Leg::Open(p.diameter_mm + OPEN_MARGIN_MM));
                 let mut cur = self.go(start, above_src);
                 cur = self.go(cur, at_src);
                 self.legs.push_back(Leg::Grip {
@@ -239,6 +245,8 @@ impl SimHand {
                 cur = self.go(cur, above_dst);
                 cur = self.go(cur, at_dst);
                 self.legs.push_back(Leg::Release);
+                self.legs
+                    .push_back(Leg::Open(p.diameter_mm + OPEN_MARGIN_MM));
                 self.legs.push_back(Leg::Pause(GRIP_PAUSE_S));
                 let up = [at_dst[0], at_dst[1], carry_z];
                 self.go(cur, up);
@@ -319,6 +327,10 @@ impl SimHand {
                     self.opening_mm = p.diameter_mm;
                     self.legs.pop_front();
                 }
+                Leg::Open(w) => {
+                    self.opening_mm = w;
+                    self.legs.pop_front();
+                }
                 Leg::Release => {
                     if let Some((piece, ..)) = self.held.take() {
                         let p = &mut pieces[piece];
@@ -328,7 +340,6 @@ impl SimHand {
                         body.set_angvel(Vector::ZERO, true);
                         p.held = false;
                     }
-                    self.opening_mm = 30.0;
                     self.legs.pop_front();
                 }
             }

@@ -2,6 +2,7 @@
 
 mod cli;
 mod engine;
+mod game;
 mod render;
 mod robix;
 mod robot;

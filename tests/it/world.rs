@@ -164,3 +164,27 @@ fn off_centre_grasp_fails_and_disturbs_instead_of_lifting() {
         "a finger closing on the pawn must disturb it (moved {moved} mm, tilt {tilt}°)"
     );
 }
+
+#[test]
+fn hand_takes_a_knight_from_between_bishop_and_rook_without_touching_them() {
+    let scene = default_scene();
+    let mut w = World::new(&scene, &shakmaty::Board::default(), 1);
+    w.settle(1.0);
+    let before: Vec<[f64; 3]> = (0..w.pieces.len()).map(|i| w.piece_pose_mm(i).0).collect();
+    let knight = w.piece_on(Square::G1).unwrap();
+    let pos = Chess::default();
+    let mv = shakmaty::uci::UciMove::from_ascii(b"g1f3")
+        .unwrap()
+        .to_move(&pos)
+        .unwrap();
+    assert!(w.hand_play(&mv));
+    w.run_hand(30.0);
+    w.settle(2.0);
+    for (i, b) in before.iter().enumerate() {
+        if i != knight {
+            let a = w.piece_pose_mm(i).0;
+            let d = (a[0] - b[0]).hypot(a[1] - b[1]);
+            assert!(d < 0.5, "{:?} moved {d:.2} mm", w.pieces[i].piece);
+        }
+    }
+}

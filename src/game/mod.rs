@@ -1,0 +1,496 @@
+//! The game: the paper's application layer. Capture and analyse a frame;
+//! when the human has moved (seen by vision only), compute the reply, play it
+//! with the arm, verify it with the camera; repeat until the game ends.
+//!
+//! The simulated human plays its moves with the twin's hand and declares its
+//! promotion piece as a person would. The loop learns the human's move only
+//! through vision; ground truth is used only to measure (placement error, the
+//! true final board).
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use rand::{Rng, SeedableRng};
+use serde::Serialize;
+use shakmaty::{CastlingMode, Chess, Color, Move, Position, Role};
+
+use crate::engine::{Engine, EngineSpec, Limits};
+use crate::render::Camera;
+use crate::rig::{self, RobotArm};
+use crate::scene::Scene;
+use crate::sim::driver::SimDriver;
+use crate::sim::World;
+use crate::vision::board::Occupancy;
+use crate::vision::position::{self, Debounce, Inference};
+use crate::vision::Vision;
+
+/// Who the simulated human is.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum HumanSpec {
+    Engine(EngineSpec),
+    Random,
+}
+
+impl std::str::FromStr for HumanSpec {
+    type Err = String;
+    fn from_str(s: &str) -> Result<HumanSpec, String> {
+        if s == "random" {
+            Ok(HumanSpec::Random)
+        } else if let Some(e) = s.strip_prefix("engine:") {
+            e.parse()
+                .map(HumanSpec::Engine)
+                .map_err(|e: crate::engine::EngineError| e.to_string())
+        } else {
+            Err(format!(
+                "human {s:?}: expected engine:SPEC or random (pgn:FILE is not built yet)"
+            ))
+        }
+    }
+}
+
+/// A game's settings.
+#[derive(Debug, Clone)]
+pub struct GameConfig {
+    pub scene: Scene,
+    pub scene_path: String,
+    pub seed: u64,
+    pub robot_color: Color,
+    pub robot_engine: EngineSpec,
+    pub human: HumanSpec,
+    pub max_plies: usize,
+    pub out: PathBuf,
+    pub save_frames: bool,
+}
+
+/// One ply in the report.
+#[derive(Debug, Clone, Serialize)]
+pub struct PlyRecord {
+    pub ply: usize,
+    pub by: String,
+    pub uci: String,
+    pub san: String,
+    pub detected_uci: Option<String>,
+    pub placement_error_mm: Option<f64>,
+    pub retries: u32,
+    pub sim_seconds: f64,
+    pub wall_ms: u64,
+}
+
+/// A fault, recovered or not.
+#[derive(Debug, Clone, Serialize)]
+pub struct Fault {
+    pub ply: usize,
+    pub kind: String,
+    pub message: String,
+    pub recovered: bool,
+}
+
+/// `report.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    pub result: String,
+    pub termination: String,
+    pub plies: usize,
+    pub final_fen: String,
+    pub true_final_board: String,
+    pub moves: Vec<PlyRecord>,
+    pub robot_moves: usize,
+    pub max_placement_error_mm: f64,
+    pub mean_placement_error_mm: f64,
+    pub pieces_knocked_over: usize,
+    pub vision_mismatches: usize,
+    pub unrecovered_faults: usize,
+    pub sim_seconds: f64,
+    pub wall_seconds: f64,
+    pub faults: Vec<Fault>,
+    pub scene: String,
+    pub seed: u64,
+    pub robot_color: String,
+}
+
+/// Why a game could not even start.
+#[derive(Debug, thiserror::Error)]
+pub enum GameError {
+    #[error(transparent)]
+    Rig(#[from] rig::RigError),
+    #[error(transparent)]
+    RobotCalibration(#[from] crate::robot::calibration::RobotCalibrationError),
+    #[error(transparent)]
+    Engine(#[from] crate::engine::EngineError),
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+}
+
+/// Frames between vision readings while waiting for the board to settle, seconds of sim time.
+const READ_INTERVAL_S: f64 = 0.2;
+/// Longest the loop waits for a stable, unoccluded reading, seconds of sim time.
+const READ_TIMEOUT_S: f64 = 20.0;
+
+struct Loop {
+    world: World,
+    camera: Camera,
+    vision: Vision,
+    debounce: Debounce,
+    frame: image::RgbImage,
+    frames_saved: usize,
+    save_frames: bool,
+    out: PathBuf,
+}
+
+impl Loop {
+    /// Takes frames until `debounce` accepts an unoccluded reading.
+    fn stable_reading(&mut self) -> Result<Occupancy, String> {
+        self.debounce.reset();
+        let t0 = self.world.clock.now_s();
+        loop {
+            self.camera
+                .capture_into(&self.world, &mut self.frame)
+                .map_err(|e| e.to_string())?;
+            if self.save_frames {
+                let p = self
+                    .out
+                    .join(format!("frames/{:05}.png", self.frames_saved));
+                let _ = self.frame.save(p);
+                self.frames_saved += 1;
+            }
+            let reading = match self.vision.analyse(&self.frame) {
+                Ok(r) if !r.occluded => Some(r.occupancy),
+                _ => None,
+            };
+            if let Some(o) = self.debounce.feed(reading) {
+                return Ok(o);
+            }
+            if self.world.clock.now_s() - t0 > READ_TIMEOUT_S {
+                return Err("no stable reading of the board".into());
+            }
+            self.world.run_for(READ_INTERVAL_S);
+        }
+    }
+}
+
+/// Plays one game and writes `game.pgn` (after every ply) and `report.json`.
+///
+/// # Errors
+/// Set-up failures (no graphics adapter, engines that cannot start, an unwritable out dir).
+pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
+    let t_wall = Instant::now();
+    let io = |p: &std::path::Path| {
+        let path = p.display().to_string();
+        move |source| GameError::Io { path, source }
+    };
+    std::fs::create_dir_all(&cfg.out).map_err(io(&cfg.out))?;
+    if cfg.save_frames {
+        let f = cfg.out.join("frames");
+        std::fs::create_dir_all(&f).map_err(io(&f))?;
+    }
+    let scene = &cfg.scene;
+    let vision_cal = rig::calibrate_vision(scene, cfg.seed)?;
+    let robot_cal = rig::calibrate_robot(scene, cfg.seed)?;
+    let debounce = Debounce::new(vision_cal.debounce_frames);
+    let mut lp = Loop {
+        world: World::new(scene, &shakmaty::Board::default(), cfg.seed),
+        camera: Camera::new(scene, cfg.seed).map_err(rig::RigError::from)?,
+        vision: Vision::new(vision_cal),
+        debounce,
+        frame: image::RgbImage::new(scene.camera.resolution[0], scene.camera.resolution[1]),
+        frames_saved: 0,
+        save_frames: cfg.save_frames,
+        out: cfg.out.clone(),
+    };
+    lp.world.settle(1.0);
+    let mut arm = RobotArm::new(scene, robot_cal);
+    let mut robot_engine = cfg.robot_engine.open()?;
+    robot_engine.new_game()?;
+    let mut human_engine: Option<Box<dyn Engine>> = match &cfg.human {
+        HumanSpec::Engine(s) => Some(s.open()?),
+        HumanSpec::Random => None,
+    };
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(cfg.seed ^ 0x0048_554d_414e);
+    let start = Chess::default();
+    let mut pos = start.clone();
+    let mut moves: Vec<Move> = Vec::new();
+    let mut records = Vec::new();
+    let mut faults: Vec<Fault> = Vec::new();
+    let mut errors = Vec::new();
+    let mut vision_mismatches = 0;
+    let mut termination = String::from("max-plies");
+    let robot_name = robot_engine.name();
+    let human_name = match &human_engine {
+        Some(e) => e.name(),
+        None => "random mover".into(),
+    };
+    let (white, black) = if cfg.robot_color == Color::White {
+        (robot_name, human_name)
+    } else {
+        (human_name, robot_name)
+    };
+    let write_pgn = |moves: &[Move], result: &str| {
+        let tags = vec![
+            ("Event".to_string(), "MarineBlue twin game".to_string()),
+            ("Site".to_string(), "marineblue twin".to_string()),
+            ("Date".to_string(), "????.??.??".to_string()),
+            ("White".to_string(), white.clone()),
+            ("Black".to_string(), black.clone()),
+            ("Result".to_string(), result.to_string()),
+            ("Scene".to_string(), cfg.scene_path.clone()),
+            ("Seed".to_string(), cfg.seed.to_string()),
+        ];
+        let text = crate::pgn::write(&tags, &start, moves, result);
+        std::fs::write(cfg.out.join("game.pgn"), text)
+    };
+    write_pgn(&moves, "*").map_err(io(&cfg.out))?;
+    while moves.len() < cfg.max_plies {
+        if pos.is_game_over() {
+            termination = if pos.is_checkmate() {
+                "checkmate".into()
+            } else if pos.is_stalemate() {
+                "stalemate".into()
+            } else {
+                "draw".into()
+            };
+            break;
+        }
+        let ply = moves.len() + 1;
+        let t_ply = Instant::now();
+        let sim0 = lp.world.clock.now_s();
+        let robot_turn = pos.turn() == cfg.robot_color;
+        let record = if robot_turn {
+            let reply = match robot_engine.best_move(&start, &moves, &Limits::default()) {
+                Ok(r) => r.mv,
+                Err(e) => {
+                    faults.push(Fault {
+                        ply,
+                        kind: "engine".into(),
+                        message: e.to_string(),
+                        recovered: false,
+                    });
+                    termination = "fault".into();
+                    break;
+                }
+            };
+            let played = {
+                let mut d = SimDriver::new(&mut lp.world);
+                arm.play(pos.board(), &reply, &mut d)
+            };
+            if let Err(e) = played {
+                faults.push(Fault {
+                    ply,
+                    kind: "robot".into(),
+                    message: e.to_string(),
+                    recovered: false,
+                });
+                termination = "fault".into();
+                break;
+            }
+            lp.world.settle(1.0);
+            let after = {
+                let mut p = pos.clone();
+                p.play_unchecked(reply);
+                p
+            };
+            let expected = Occupancy::from_board(after.board());
+            let seen = lp.stable_reading();
+            let mut retries = 0;
+            match seen {
+                Ok(o) if o == expected => {}
+                Ok(o) => {
+                    vision_mismatches += 1;
+                    retries = 1;
+                    faults.push(Fault {
+                        ply,
+                        kind: "verify".into(),
+                        message: format!(
+                            "the camera sees {} after the robot's move, expected {}",
+                            o.field(),
+                            expected.field()
+                        ),
+                        recovered: false,
+                    });
+                }
+                Err(e) => faults.push(Fault {
+                    ply,
+                    kind: "vision".into(),
+                    message: e,
+                    recovered: false,
+                }),
+            }
+            let target = reply.to();
+            let placement = placed_square(&reply, pos.turn())
+                .and_then(|sq| {
+                    lp.world
+                        .piece_on(sq)
+                        .map(|i| lp.world.offset_from_square_mm(i, sq))
+                })
+                .or_else(|| {
+                    lp.world
+                        .piece_on(target)
+                        .map(|i| lp.world.offset_from_square_mm(i, target))
+                });
+            if let Some(e) = placement {
+                errors.push(e);
+            }
+            let san = shakmaty::san::San::from_move(&pos, reply).to_string();
+            pos = after;
+            moves.push(reply);
+            PlyRecord {
+                ply,
+                by: "robot".into(),
+                uci: reply.to_uci(CastlingMode::Standard).to_string(),
+                san,
+                detected_uci: None,
+                placement_error_mm: placement,
+                retries,
+                sim_seconds: lp.world.clock.now_s() - sim0,
+                wall_ms: t_ply.elapsed().as_millis() as u64,
+            }
+        } else {
+            let mv = match human_engine.as_mut() {
+                Some(e) => match e.best_move(&start, &moves, &Limits::default()) {
+                    Ok(r) => r.mv,
+                    Err(err) => {
+                        faults.push(Fault {
+                            ply,
+                            kind: "human".into(),
+                            message: err.to_string(),
+                            recovered: false,
+                        });
+                        termination = "fault".into();
+                        break;
+                    }
+                },
+                None => {
+                    let legal = pos.legal_moves();
+                    legal[rng.random_range(0..legal.len())]
+                }
+            };
+            if !lp.world.hand_play(&mv) {
+                faults.push(Fault {
+                    ply,
+                    kind: "hand".into(),
+                    message: format!("the hand cannot play {}", mv.to_uci(CastlingMode::Standard)),
+                    recovered: false,
+                });
+                termination = "fault".into();
+                break;
+            }
+            lp.world.run_hand(120.0);
+            lp.world.settle(1.0);
+            let declared = mv.promotion().unwrap_or(Role::Queen);
+            let detected = match lp.stable_reading() {
+                Ok(o) => match position::infer(&pos, &o, declared) {
+                    Inference::Move(m) => Some(m),
+                    other => {
+                        vision_mismatches += 1;
+                        faults.push(Fault {
+                            ply,
+                            kind: "vision".into(),
+                            message: format!("human move not recognised: {other:?}"),
+                            recovered: false,
+                        });
+                        None
+                    }
+                },
+                Err(e) => {
+                    faults.push(Fault {
+                        ply,
+                        kind: "vision".into(),
+                        message: e,
+                        recovered: false,
+                    });
+                    None
+                }
+            };
+            let Some(seen) = detected else {
+                termination = "fault".into();
+                break;
+            };
+            if seen != mv {
+                vision_mismatches += 1;
+            }
+            let san = shakmaty::san::San::from_move(&pos, seen).to_string();
+            pos.play_unchecked(seen);
+            moves.push(seen);
+            PlyRecord {
+                ply,
+                by: "human".into(),
+                uci: mv.to_uci(CastlingMode::Standard).to_string(),
+                san,
+                detected_uci: Some(seen.to_uci(CastlingMode::Standard).to_string()),
+                placement_error_mm: None,
+                retries: 0,
+                sim_seconds: lp.world.clock.now_s() - sim0,
+                wall_ms: t_ply.elapsed().as_millis() as u64,
+            }
+        };
+        records.push(record);
+        write_pgn(&moves, "*").map_err(io(&cfg.out))?;
+    }
+    if termination == "max-plies" && pos.is_game_over() {
+        termination = if pos.is_checkmate() {
+            "checkmate".into()
+        } else if pos.is_stalemate() {
+            "stalemate".into()
+        } else {
+            "draw".into()
+        };
+    }
+    let result = match termination.as_str() {
+        "checkmate" => {
+            if pos.turn() == Color::White {
+                "0-1"
+            } else {
+                "1-0"
+            }
+        }
+        "stalemate" | "draw" => "1/2-1/2",
+        _ => "*",
+    }
+    .to_string();
+    write_pgn(&moves, &result).map_err(io(&cfg.out))?;
+    let robot_moves = records.iter().filter(|r| r.by == "robot").count();
+    let report = Report {
+        result,
+        termination,
+        plies: moves.len(),
+        final_fen: shakmaty::fen::Fen::from_position(&pos, shakmaty::EnPassantMode::Legal)
+            .to_string(),
+        true_final_board: lp.world.true_board().to_string(),
+        moves: records,
+        robot_moves,
+        max_placement_error_mm: errors.iter().cloned().fold(0.0, f64::max),
+        mean_placement_error_mm: if errors.is_empty() {
+            0.0
+        } else {
+            errors.iter().sum::<f64>() / errors.len() as f64
+        },
+        pieces_knocked_over: lp.world.knocked_over(),
+        vision_mismatches,
+        unrecovered_faults: faults.iter().filter(|f| !f.recovered).count(),
+        sim_seconds: lp.world.clock.now_s(),
+        wall_seconds: t_wall.elapsed().as_secs_f64(),
+        faults,
+        scene: cfg.scene_path.clone(),
+        seed: cfg.seed,
+        robot_color: if cfg.robot_color == Color::White {
+            "white".into()
+        } else {
+            "black".into()
+        },
+    };
+    let json = serde_json::to_string_pretty(&report).unwrap_or_default();
+    std::fs::write(cfg.out.join("report.json"), json).map_err(io(&cfg.out))?;
+    Ok(report)
+}
+
+/// The square where the moved piece ends (the king's for castling).
+fn placed_square(m: &Move, color: Color) -> Option<shakmaty::Square> {
+    match m {
+        Move::Castle { king, rook } => {
+            Some(shakmaty::CastlingSide::from_king_side(rook > king).king_to(color))
+        }
+        _ => Some(m.to()),
+    }
+}
