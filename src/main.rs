@@ -45,6 +45,27 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Replay a PGN game in the twin: the human side by the hand (recognised by
+    /// vision), the robot side by the arm.
+    Replay {
+        /// The PGN file.
+        pgn: PathBuf,
+        /// Which game of the file (1-based).
+        #[arg(long, default_value_t = 1)]
+        game: usize,
+        #[arg(long, default_value = marineblue::scene::DEFAULT_SCENE_PATH)]
+        scene: PathBuf,
+        #[arg(long)]
+        seed: Option<u64>,
+        #[arg(long, default_value = "black")]
+        robot_color: String,
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+        #[arg(long)]
+        frames: bool,
+        #[arg(long)]
+        json: bool,
+    },
     /// Render one overhead-camera frame of a position.
     Render {
         #[arg(long, default_value = marineblue::scene::DEFAULT_SCENE_PATH)]
@@ -258,27 +279,63 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 max_plies,
                 out: out.clone(),
                 save_frames: frames,
+                replay: None,
             };
             let report = marineblue::game::play(&cfg)?;
-            if json {
-                println!("{}", serde_json::to_string_pretty(&report)?);
-            } else {
-                println!(
-                    "{} ({}) after {} plies; robot moves {}, placement max {:.2} mm mean {:.2} mm; vision mismatches {}; unrecovered faults {}; {:.0} s simulated in {:.1} s",
-                    report.result, report.termination, report.plies, report.robot_moves, report.max_placement_error_mm,
-                    report.mean_placement_error_mm, report.vision_mismatches, report.unrecovered_faults, report.sim_seconds, report.wall_seconds
-                );
-                println!(
-                    "final position {}\nrecords: {}/game.pgn, {}/report.json",
-                    report.final_fen,
-                    out.display(),
-                    out.display()
-                );
-                for f in &report.faults {
-                    println!("fault at ply {}: {} — {}", f.ply, f.kind, f.message);
-                }
-            }
+            print_report(&report, &out, json)?;
             Ok(if report.unrecovered_faults == 0 {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            })
+        }
+        Command::Replay {
+            pgn,
+            game,
+            scene,
+            seed,
+            robot_color,
+            out,
+            frames,
+            json,
+        } => {
+            let scene_path = scene.display().to_string();
+            let scene = load_scene(&scene)?;
+            let text = std::fs::read_to_string(&pgn)
+                .with_context(|| format!("cannot read {}", pgn.display()))?;
+            let games = marineblue::pgn::parse(&text)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", pgn.display()))?;
+            let g = games.get(game.wrapping_sub(1)).ok_or_else(|| {
+                anyhow::anyhow!(
+                    "{}: --game {game}: the file has {} games",
+                    pgn.display(),
+                    games.len()
+                )
+            })?;
+            let robot_color = match robot_color.as_str() {
+                "white" => shakmaty::Color::White,
+                "black" => shakmaty::Color::Black,
+                c => anyhow::bail!("--robot-color {c:?}: expected white or black"),
+            };
+            let cfg = marineblue::game::GameConfig {
+                seed: seed.unwrap_or(scene.seed),
+                scene,
+                scene_path,
+                robot_color,
+                robot_engine: "builtin".parse()?,
+                human: "random".parse().map_err(anyhow::Error::msg)?,
+                max_plies: usize::MAX,
+                out: out.clone(),
+                save_frames: frames,
+                replay: Some((g.start.clone(), g.moves.clone(), g.result.clone())),
+            };
+            let report = marineblue::game::play(&cfg)?;
+            print_report(&report, &out, json)?;
+            let end = shakmaty::Position::board(&g.final_position()).to_string();
+            let ok = report.unrecovered_faults == 0
+                && report.plies == g.moves.len()
+                && report.final_fen.split(" ").next() == Some(end.as_str());
+            Ok(if ok {
                 ExitCode::SUCCESS
             } else {
                 ExitCode::from(1)
@@ -777,4 +834,26 @@ fn robix_command(
             Ok(ExitCode::from(1))
         }
     }
+}
+
+fn print_report(report: &marineblue::game::Report, out: &Path, json: bool) -> anyhow::Result<()> {
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!(
+                    "{} ({}) after {} plies; robot moves {}, placement max {:.2} mm mean {:.2} mm; vision mismatches {}; unrecovered faults {}; {:.0} s simulated in {:.1} s",
+                    report.result, report.termination, report.plies, report.robot_moves, report.max_placement_error_mm,
+                    report.mean_placement_error_mm, report.vision_mismatches, report.unrecovered_faults, report.sim_seconds, report.wall_seconds
+                );
+        println!(
+            "final position {}\nrecords: {}/game.pgn, {}/report.json",
+            report.final_fen,
+            out.display(),
+            out.display()
+        );
+        for f in &report.faults {
+            println!("fault at ply {}: {} — {}", f.ply, f.kind, f.message);
+        }
+    }
+    Ok(())
 }

@@ -252,3 +252,20 @@ mod tests {
         assert_eq!(back.moves, g.moves);
     }
 }
+
+#[cfg(test)]
+mod regression_file {
+    #[test]
+    fn the_regression_games_parse_with_their_results() {
+        let games = super::parse(include_str!("../tests/data/regression.pgn")).unwrap();
+        assert_eq!(games.len(), 11);
+        for g in &games {
+            assert_eq!(
+                Some(g.result.as_str()),
+                g.tag("Result"),
+                "{:?}",
+                g.tag("Site")
+            );
+        }
+    }
+}

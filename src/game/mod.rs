@@ -60,6 +60,8 @@ pub struct GameConfig {
     pub max_plies: usize,
     pub out: PathBuf,
     pub save_frames: bool,
+    /// Replay: both sides' moves come from this game (start position and moves).
+    pub replay: Option<(Chess, Vec<Move>, String)>,
 }
 
 /// One ply in the report.
@@ -103,6 +105,8 @@ pub struct Report {
     pub sim_seconds: f64,
     pub wall_seconds: f64,
     pub faults: Vec<Fault>,
+    /// Which pieces lie knocked over, and where (board frame, mm).
+    pub knocked_over: Vec<String>,
     pub scene: String,
     pub seed: u64,
     pub robot_color: String,
@@ -191,7 +195,13 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
     let robot_cal = rig::calibrate_robot(scene, cfg.seed)?;
     let debounce = Debounce::new(vision_cal.debounce_frames);
     let mut lp = Loop {
-        world: World::new(scene, &shakmaty::Board::default(), cfg.seed),
+        world: World::new(
+            scene,
+            cfg.replay
+                .as_ref()
+                .map_or(&shakmaty::Board::default(), |(s, _, _)| s.board()),
+            cfg.seed,
+        ),
         camera: Camera::new(scene, cfg.seed).map_err(rig::RigError::from)?,
         vision: Vision::new(vision_cal),
         debounce,
@@ -202,14 +212,29 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
     };
     lp.world.settle(1.0);
     let mut arm = RobotArm::new(scene, robot_cal);
-    let mut robot_engine = cfg.robot_engine.open()?;
-    robot_engine.new_game()?;
-    let mut human_engine: Option<Box<dyn Engine>> = match &cfg.human {
-        HumanSpec::Engine(s) => Some(s.open()?),
-        HumanSpec::Random => None,
+    let replaying = cfg.replay.is_some();
+    let mut robot_engine: Option<Box<dyn Engine>> = if replaying {
+        None
+    } else {
+        Some(cfg.robot_engine.open()?)
+    };
+    if let Some(e) = robot_engine.as_mut() {
+        e.new_game()?;
+    }
+    let mut human_engine: Option<Box<dyn Engine>> = match (&cfg.human, replaying) {
+        (_, true) => None,
+        (HumanSpec::Engine(s), false) => Some(s.open()?),
+        (HumanSpec::Random, false) => None,
     };
     let mut rng = rand_pcg::Pcg64::seed_from_u64(cfg.seed ^ 0x0048_554d_414e);
-    let start = Chess::default();
+    let start = cfg
+        .replay
+        .as_ref()
+        .map_or_else(Chess::default, |(s, _, _)| s.clone());
+    let script: Vec<Move> = cfg
+        .replay
+        .as_ref()
+        .map_or_else(Vec::new, |(_, m, _)| m.clone());
     let mut pos = start.clone();
     let mut moves: Vec<Move> = Vec::new();
     let mut records = Vec::new();
@@ -217,10 +242,13 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
     let mut errors = Vec::new();
     let mut vision_mismatches = 0;
     let mut termination = String::from("max-plies");
-    let robot_name = robot_engine.name();
-    let human_name = match &human_engine {
-        Some(e) => e.name(),
-        None => "random mover".into(),
+    let robot_name = robot_engine
+        .as_ref()
+        .map_or_else(|| "robot (replaying)".to_string(), |e| e.name());
+    let human_name = match (&human_engine, replaying) {
+        (_, true) => "human (replaying)".to_string(),
+        (Some(e), _) => e.name(),
+        (None, _) => "random mover".into(),
     };
     let (white, black) = if cfg.robot_color == Color::White {
         (robot_name, human_name)
@@ -243,6 +271,16 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
     };
     write_pgn(&moves, "*").map_err(io(&cfg.out))?;
     while moves.len() < cfg.max_plies {
+        if replaying && moves.len() >= script.len() {
+            termination = if pos.is_checkmate() {
+                "checkmate".into()
+            } else if pos.is_stalemate() {
+                "stalemate".into()
+            } else {
+                "end-of-pgn".into()
+            };
+            break;
+        }
         if pos.is_game_over() {
             termination = if pos.is_checkmate() {
                 "checkmate".into()
@@ -258,8 +296,14 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
         let sim0 = lp.world.clock.now_s();
         let robot_turn = pos.turn() == cfg.robot_color;
         let record = if robot_turn {
-            let reply = match robot_engine.best_move(&start, &moves, &Limits::default()) {
-                Ok(r) => r.mv,
+            let chosen = match robot_engine.as_mut() {
+                Some(e) => e
+                    .best_move(&start, &moves, &Limits::default())
+                    .map(|r| r.mv),
+                None => Ok(script[moves.len()]),
+            };
+            let reply = match chosen {
+                Ok(m) => m,
                 Err(e) => {
                     faults.push(Fault {
                         ply,
@@ -348,6 +392,7 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
             }
         } else {
             let mv = match human_engine.as_mut() {
+                _ if replaying => script[moves.len()],
                 Some(e) => match e.best_move(&start, &moves, &Limits::default()) {
                     Ok(r) => r.mv,
                     Err(err) => {
@@ -446,6 +491,7 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
             }
         }
         "stalemate" | "draw" => "1/2-1/2",
+        "end-of-pgn" => cfg.replay.as_ref().map_or("*", |(_, _, r)| r.as_str()),
         _ => "*",
     }
     .to_string();
@@ -472,6 +518,16 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
         sim_seconds: lp.world.clock.now_s(),
         wall_seconds: t_wall.elapsed().as_secs_f64(),
         faults,
+        knocked_over: (0..lp.world.pieces.len())
+            .filter(|i| lp.world.location(*i) == crate::sim::Location::KnockedOver)
+            .map(|i| {
+                let (c, tilt) = lp.world.piece_pose_mm(i);
+                format!(
+                    "{:?} {:?} at ({:.0}, {:.0}) mm, tilted {tilt:.0}°",
+                    lp.world.pieces[i].piece.color, lp.world.pieces[i].piece.role, c[0], c[1]
+                )
+            })
+            .collect(),
         scene: cfg.scene_path.clone(),
         seed: cfg.seed,
         robot_color: if cfg.robot_color == Color::White {
