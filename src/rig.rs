@@ -192,6 +192,12 @@ impl RobotArm {
         self.script_for_transfers(&transfers)
     }
 
+    /// Books a move somebody else played on the board (the human's, seen by
+    /// vision), so the graveyard slots it filled or emptied are known.
+    pub fn note_other_move(&mut self, board: &Board, mv: &shakmaty::Move) {
+        let _ = planner::transfers(board, mv, &mut self.graves);
+    }
+
     /// The script for explicit transfers.
     ///
     /// # Errors

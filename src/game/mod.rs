@@ -456,6 +456,7 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
                 vision_mismatches += 1;
             }
             let san = shakmaty::san::San::from_move(&pos, seen).to_string();
+            arm.note_other_move(pos.board(), &seen);
             pos.play_unchecked(seen);
             moves.push(seen);
             PlyRecord {
@@ -470,6 +471,15 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
                 wall_ms: t_ply.elapsed().as_millis() as u64,
             }
         };
+        if std::env::var_os("MARINEBLUE_DEBUG").is_some() {
+            eprintln!(
+                "ply {} {} {}: knocked over {}",
+                record.ply,
+                record.by,
+                record.uci,
+                lp.world.knocked_over()
+            );
+        }
         records.push(record);
         write_pgn(&moves, "*").map_err(io(&cfg.out))?;
     }

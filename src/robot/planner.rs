@@ -86,8 +86,11 @@ pub struct Graveyards {
 }
 
 impl Graveyards {
+    /// The first free slot of a colour (a person fills the graveyard the same way).
     fn next_slot(&self, color: Color) -> usize {
-        self.pieces.iter().filter(|(p, _)| p.color == color).count()
+        (0..)
+            .find(|k| !self.pieces.iter().any(|(p, s)| p.color == color && s == k))
+            .unwrap_or(0)
     }
 }
 

@@ -310,13 +310,23 @@ impl World {
         ((c[0] - t[0]).powi(2) + (c[1] - t[1]).powi(2)).sqrt()
     }
 
-    /// The next free graveyard slot for a captured piece of `color`, board frame, mm.
+    /// The first free graveyard slot for a piece of `color` (no piece within
+    /// 10 mm of its centre), board frame, mm — as a person would choose.
     pub fn next_graveyard_slot_mm(&mut self, color: Color) -> [f64; 2] {
-        let k = color as usize;
         let slots = self.scene.graveyard.grid(color).slots_mm();
-        let i = self.graveyard_used[k].min(slots.len().saturating_sub(1));
-        self.graveyard_used[k] += 1;
-        slots[i]
+        let taken = |w: &World, s: [f64; 2]| {
+            (0..w.pieces.len()).any(|i| {
+                let (c, _) = w.piece_pose_mm(i);
+                (c[0] - s[0]).hypot(c[1] - s[1]) < 10.0
+            })
+        };
+        let k = color as usize;
+        let free = slots
+            .iter()
+            .position(|s| !taken(self, *s))
+            .unwrap_or(slots.len().saturating_sub(1));
+        self.graveyard_used[k] = self.graveyard_used[k].max(free + 1);
+        slots[free]
     }
 
     // ── The simulated human's hand ───────────────────────────────────────

@@ -87,3 +87,90 @@ fn a_short_game_plays_with_camera_feedback_and_writes_its_records() {
     );
     assert_eq!(games[0].tag("Seed"), Some("3"));
 }
+
+/// Replays every game of the regression PGN through the real pipeline (the
+/// human side by the hand and vision, the robot side by the arm), two at a
+/// time on the two cores.
+///
+/// Asserted: every move played, the final position equal to the PGN's, the
+/// pieces truly standing where the game says, no vision mismatch, no
+/// unrecovered fault. Printed, not yet asserted (issue "The game" is open on
+/// them): knocked-over pieces (one graveyard piece in game 3) and the
+/// 3 mm placement bound (3.3 mm once in game 5).
+#[test]
+fn every_regression_game_replays_in_the_twin() {
+    let text = std::fs::read_to_string(repo_path("tests/data/regression.pgn")).unwrap();
+    let games = marineblue::pgn::parse(&text).unwrap();
+    let scene = default_scene();
+    if marineblue::render::Camera::new(&scene, 1).is_err()
+        && std::env::var("CI").as_deref() != Ok("true")
+    {
+        eprintln!("\n*** SKIPPING regression replay: no graphics adapter ***\n");
+        return;
+    }
+    let results: Vec<(usize, marineblue::game::Report, String)> = std::thread::scope(|s| {
+        let chunks: Vec<Vec<usize>> = vec![
+            (0..games.len()).step_by(2).collect(),
+            (1..games.len()).step_by(2).collect(),
+        ];
+        let handles: Vec<_> = chunks
+            .into_iter()
+            .map(|idx| {
+                let (games, scene) = (&games, &scene);
+                s.spawn(move || {
+                    idx.into_iter()
+                        .map(|i| {
+                            let g = &games[i];
+                            let out = std::env::temp_dir().join(format!(
+                                "marineblue-it-{}-replay-{}",
+                                std::process::id(),
+                                i + 1
+                            ));
+                            let cfg = marineblue::game::GameConfig {
+                                scene: scene.clone(),
+                                scene_path: "scenes/marineblue.toml".into(),
+                                seed: 1,
+                                robot_color: shakmaty::Color::Black,
+                                robot_engine: "builtin".parse().unwrap(),
+                                human: "random".parse().unwrap(),
+                                max_plies: usize::MAX,
+                                out,
+                                save_frames: false,
+                                replay: Some((g.start.clone(), g.moves.clone(), g.result.clone())),
+                            };
+                            let report = marineblue::game::play(&cfg).unwrap();
+                            (
+                                i,
+                                report,
+                                shakmaty::Position::board(&g.final_position()).to_string(),
+                            )
+                        })
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().unwrap())
+            .collect()
+    });
+    for (i, r, want) in results {
+        let n = i + 1;
+        eprintln!(
+            "game {n}: {} plies, knocked over {}, placement max {:.2} mm",
+            r.plies, r.pieces_knocked_over, r.max_placement_error_mm
+        );
+        assert_eq!(r.plies, games[i].moves.len(), "game {n}: every move played");
+        assert_eq!(
+            r.final_fen.split(' ').next().unwrap(),
+            want,
+            "game {n}: final position"
+        );
+        assert_eq!(
+            r.true_final_board, want,
+            "game {n}: the pieces truly stand there"
+        );
+        assert_eq!(r.vision_mismatches, 0, "game {n}");
+        assert_eq!(r.unrecovered_faults, 0, "game {n}: {:?}", r.faults);
+    }
+}
