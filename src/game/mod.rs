@@ -128,12 +128,32 @@ pub enum GameError {
     },
 }
 
+/// Size of one frame on the contact sheet, pixels.
+const THUMB_W: u32 = 160;
+const THUMB_H: u32 = 120;
+/// Frames per row of the contact sheet.
+const SHEET_COLUMNS: u32 = 8;
+
+/// All plies' frames on one sheet, left to right, top to bottom.
+pub fn contact_sheet(thumbs: &[image::RgbImage]) -> image::RgbImage {
+    let n = thumbs.len().max(1) as u32;
+    let rows = n.div_ceil(SHEET_COLUMNS);
+    let mut sheet = image::RgbImage::from_pixel(SHEET_COLUMNS * (THUMB_W + 4) + 4, rows * (THUMB_H + 4) + 4, image::Rgb([30, 30, 30]));
+    for (i, t) in thumbs.iter().enumerate() {
+        let (c, r) = (i as u32 % SHEET_COLUMNS, i as u32 / SHEET_COLUMNS);
+        image::imageops::overlay(&mut sheet, t, (4 + c * (THUMB_W + 4)) as i64, (4 + r * (THUMB_H + 4)) as i64);
+    }
+    sheet
+}
+
 /// Frames between vision readings while waiting for the board to settle, seconds of sim time.
 const READ_INTERVAL_S: f64 = 0.2;
 /// Longest the loop waits for a stable, unoccluded reading, seconds of sim time.
 const READ_TIMEOUT_S: f64 = 20.0;
 
 struct Loop {
+    /// A small copy of the last verified frame of every ply.
+    thumbnails: Vec<image::RgbImage>,
     world: World,
     camera: Camera,
     vision: Vision,
@@ -195,6 +215,7 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
     let robot_cal = rig::calibrate_robot(scene, cfg.seed)?;
     let debounce = Debounce::new(vision_cal.debounce_frames);
     let mut lp = Loop {
+        thumbnails: Vec::new(),
         world: World::new(
             scene,
             cfg.replay
@@ -471,15 +492,7 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
                 wall_ms: t_ply.elapsed().as_millis() as u64,
             }
         };
-        if std::env::var_os("MARINEBLUE_DEBUG").is_some() {
-            eprintln!(
-                "ply {} {} {}: knocked over {}",
-                record.ply,
-                record.by,
-                record.uci,
-                lp.world.knocked_over()
-            );
-        }
+        lp.thumbnails.push(image::imageops::thumbnail(&lp.frame, THUMB_W, THUMB_H));
         records.push(record);
         write_pgn(&moves, "*").map_err(io(&cfg.out))?;
     }
@@ -546,6 +559,8 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
             "black".into()
         },
     };
+    let sheet = cfg.out.join("contact-sheet.png");
+    contact_sheet(&lp.thumbnails).save(&sheet).map_err(|e| GameError::Io { path: sheet.display().to_string(), source: std::io::Error::other(e) })?;
     let json = serde_json::to_string_pretty(&report).unwrap_or_default();
     std::fs::write(cfg.out.join("report.json"), json).map_err(io(&cfg.out))?;
     Ok(report)
