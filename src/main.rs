@@ -42,6 +42,9 @@ enum Command {
         /// Store every frame the camera took under OUT/frames/.
         #[arg(long)]
         frames: bool,
+        /// Continue the game recorded in DIR/game.pgn (and write there).
+        #[arg(long, value_name = "DIR")]
+        resume: Option<PathBuf>,
         #[arg(long)]
         json: bool,
     },
@@ -260,8 +263,25 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             max_plies,
             out,
             frames,
+            resume,
             json,
         } => {
+            let (out, resume) = match resume {
+                Some(dir) => {
+                    let path = dir.join("game.pgn");
+                    let text = std::fs::read_to_string(&path)
+                        .with_context(|| format!("--resume: cannot read {}", path.display()))?;
+                    let g = marineblue::pgn::parse(&text)
+                        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?
+                        .into_iter()
+                        .next()
+                        .ok_or_else(|| {
+                            anyhow::anyhow!("{}: no game in the file", path.display())
+                        })?;
+                    (dir, Some((g.start, g.moves)))
+                }
+                None => (out, None),
+            };
             let scene_path = scene.display().to_string();
             let scene = load_scene(&scene)?;
             let robot_color = match robot_color.as_str() {
@@ -280,6 +300,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 out: out.clone(),
                 save_frames: frames,
                 replay: None,
+                resume,
             };
             let report = marineblue::game::play(&cfg)?;
             print_report(&report, &out, json)?;
@@ -328,6 +349,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 out: out.clone(),
                 save_frames: frames,
                 replay: Some((g.start.clone(), g.moves.clone(), g.result.clone())),
+                resume: None,
             };
             let report = marineblue::game::play(&cfg)?;
             print_report(&report, &out, json)?;

@@ -62,6 +62,8 @@ pub struct GameConfig {
     pub save_frames: bool,
     /// Replay: both sides' moves come from this game (start position and moves).
     pub replay: Option<(Chess, Vec<Move>, String)>,
+    /// Resume: the game so far (start position and moves), e.g. from `DIR/game.pgn`.
+    pub resume: Option<(Chess, Vec<Move>)>,
 }
 
 /// One ply in the report.
@@ -138,10 +140,19 @@ const SHEET_COLUMNS: u32 = 8;
 pub fn contact_sheet(thumbs: &[image::RgbImage]) -> image::RgbImage {
     let n = thumbs.len().max(1) as u32;
     let rows = n.div_ceil(SHEET_COLUMNS);
-    let mut sheet = image::RgbImage::from_pixel(SHEET_COLUMNS * (THUMB_W + 4) + 4, rows * (THUMB_H + 4) + 4, image::Rgb([30, 30, 30]));
+    let mut sheet = image::RgbImage::from_pixel(
+        SHEET_COLUMNS * (THUMB_W + 4) + 4,
+        rows * (THUMB_H + 4) + 4,
+        image::Rgb([30, 30, 30]),
+    );
     for (i, t) in thumbs.iter().enumerate() {
         let (c, r) = (i as u32 % SHEET_COLUMNS, i as u32 / SHEET_COLUMNS);
-        image::imageops::overlay(&mut sheet, t, (4 + c * (THUMB_W + 4)) as i64, (4 + r * (THUMB_H + 4)) as i64);
+        image::imageops::overlay(
+            &mut sheet,
+            t,
+            (4 + c * (THUMB_W + 4)) as i64,
+            (4 + r * (THUMB_H + 4)) as i64,
+        );
     }
     sheet
 }
@@ -216,13 +227,7 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
     let debounce = Debounce::new(vision_cal.debounce_frames);
     let mut lp = Loop {
         thumbnails: Vec::new(),
-        world: World::new(
-            scene,
-            cfg.replay
-                .as_ref()
-                .map_or(&shakmaty::Board::default(), |(s, _, _)| s.board()),
-            cfg.seed,
-        ),
+        world: World::new(scene, &initial_board(cfg), cfg.seed),
         camera: Camera::new(scene, cfg.seed).map_err(rig::RigError::from)?,
         vision: Vision::new(vision_cal),
         debounce,
@@ -258,6 +263,14 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
         .map_or_else(Vec::new, |(_, m, _)| m.clone());
     let mut pos = start.clone();
     let mut moves: Vec<Move> = Vec::new();
+    if let Some((_, played)) = &cfg.resume {
+        // The board already shows these moves: book them and go on from there.
+        for m in played {
+            arm.note_other_move(pos.board(), m);
+            pos.play_unchecked(*m);
+            moves.push(*m);
+        }
+    }
     let mut records = Vec::new();
     let mut faults: Vec<Fault> = Vec::new();
     let mut errors = Vec::new();
@@ -492,7 +505,8 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
                 wall_ms: t_ply.elapsed().as_millis() as u64,
             }
         };
-        lp.thumbnails.push(image::imageops::thumbnail(&lp.frame, THUMB_W, THUMB_H));
+        lp.thumbnails
+            .push(image::imageops::thumbnail(&lp.frame, THUMB_W, THUMB_H));
         records.push(record);
         write_pgn(&moves, "*").map_err(io(&cfg.out))?;
     }
@@ -560,7 +574,12 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
         },
     };
     let sheet = cfg.out.join("contact-sheet.png");
-    contact_sheet(&lp.thumbnails).save(&sheet).map_err(|e| GameError::Io { path: sheet.display().to_string(), source: std::io::Error::other(e) })?;
+    contact_sheet(&lp.thumbnails)
+        .save(&sheet)
+        .map_err(|e| GameError::Io {
+            path: sheet.display().to_string(),
+            source: std::io::Error::other(e),
+        })?;
     let json = serde_json::to_string_pretty(&report).unwrap_or_default();
     std::fs::write(cfg.out.join("report.json"), json).map_err(io(&cfg.out))?;
     Ok(report)
@@ -574,4 +593,20 @@ fn placed_square(m: &Move, color: Color) -> Option<shakmaty::Square> {
         }
         _ => Some(m.to()),
     }
+}
+
+/// The board the twin starts with: the replay's start, the resumed game's
+/// current position, or the standard start.
+fn initial_board(cfg: &GameConfig) -> shakmaty::Board {
+    if let Some((s, _, _)) = &cfg.replay {
+        return s.board().clone();
+    }
+    if let Some((s, moves)) = &cfg.resume {
+        let mut p = s.clone();
+        for m in moves {
+            p.play_unchecked(*m);
+        }
+        return p.board().clone();
+    }
+    shakmaty::Board::default()
 }

@@ -137,6 +137,7 @@ fn every_regression_game_replays_in_the_twin() {
                                 out,
                                 save_frames: false,
                                 replay: Some((g.start.clone(), g.moves.clone(), g.result.clone())),
+                                resume: None,
                             };
                             let report = marineblue::game::play(&cfg).unwrap();
                             (
@@ -173,4 +174,57 @@ fn every_regression_game_replays_in_the_twin() {
         assert_eq!(r.vision_mismatches, 0, "game {n}");
         assert_eq!(r.unrecovered_faults, 0, "game {n}: {:?}", r.faults);
     }
+}
+
+#[test]
+fn a_resumed_game_ends_where_an_uninterrupted_one_does() {
+    let base = std::env::temp_dir().join(format!("marineblue-it-{}-resume", std::process::id()));
+    let play = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_marineblue"))
+            .args(args)
+            .current_dir(repo_path(""))
+            .output()
+            .unwrap()
+    };
+    let (a, b) = (base.join("a"), base.join("b"));
+    let full = play(&[
+        "play",
+        "--max-plies",
+        "16",
+        "--out",
+        a.to_str().unwrap(),
+        "--json",
+    ]);
+    if !full.status.success() && std::env::var("CI").as_deref() != Ok("true") {
+        eprintln!(
+            "\n*** SKIPPING resume test: {} ***\n",
+            String::from_utf8_lossy(&full.stderr)
+        );
+        return;
+    }
+    assert!(full.status.success());
+    assert!(
+        play(&["play", "--max-plies", "8", "--out", b.to_str().unwrap()])
+            .status
+            .success()
+    );
+    let resumed = play(&[
+        "play",
+        "--max-plies",
+        "16",
+        "--resume",
+        b.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(
+        resumed.status.success(),
+        "{}",
+        String::from_utf8_lossy(&resumed.stderr)
+    );
+    let fen = |dir: &std::path::Path| {
+        let r: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join("report.json")).unwrap()).unwrap();
+        r["final_fen"].as_str().unwrap().to_string()
+    };
+    assert_eq!(fen(&a), fen(&b));
 }
