@@ -45,6 +45,9 @@ enum Command {
         /// Continue the game recorded in DIR/game.pgn (and write there).
         #[arg(long, value_name = "DIR")]
         resume: Option<PathBuf>,
+        /// Fault injection: after the robot's move at ply PLY, push the piece it placed by DX,DY mm.
+        #[arg(long, value_name = "PLY:DX,DY", value_parser = parse_bump)]
+        bump: Option<(usize, [f64; 2])>,
         #[arg(long)]
         json: bool,
     },
@@ -264,6 +267,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             out,
             frames,
             resume,
+            bump,
             json,
         } => {
             let (out, resume) = match resume {
@@ -301,6 +305,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 save_frames: frames,
                 replay: None,
                 resume,
+                bump,
             };
             let report = marineblue::game::play(&cfg)?;
             print_report(&report, &out, json)?;
@@ -350,6 +355,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 save_frames: frames,
                 replay: Some((g.start.clone(), g.moves.clone(), g.result.clone())),
                 resume: None,
+                bump: None,
             };
             let report = marineblue::game::play(&cfg)?;
             print_report(&report, &out, json)?;
@@ -878,4 +884,17 @@ fn print_report(report: &marineblue::game::Report, out: &Path, json: bool) -> an
         }
     }
     Ok(())
+}
+
+fn parse_bump(s: &str) -> Result<(usize, [f64; 2]), String> {
+    let bad = || format!("{s:?}: expected PLY:DX,DY (e.g. 4:12,0)");
+    let (ply, d) = s.split_once(':').ok_or_else(bad)?;
+    let (dx, dy) = d.split_once(',').ok_or_else(bad)?;
+    Ok((
+        ply.parse().map_err(|_| bad())?,
+        [
+            dx.parse().map_err(|_| bad())?,
+            dy.parse().map_err(|_| bad())?,
+        ],
+    ))
 }

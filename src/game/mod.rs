@@ -64,6 +64,9 @@ pub struct GameConfig {
     pub replay: Option<(Chess, Vec<Move>, String)>,
     /// Resume: the game so far (start position and moves), e.g. from `DIR/game.pgn`.
     pub resume: Option<(Chess, Vec<Move>)>,
+    /// Fault injection for testing recovery: after the robot's move at this
+    /// ply, the piece it placed is pushed by (dx, dy) mm.
+    pub bump: Option<(usize, [f64; 2])>,
 }
 
 /// One ply in the report.
@@ -155,6 +158,50 @@ pub fn contact_sheet(thumbs: &[image::RgbImage]) -> image::RgbImage {
         );
     }
     sheet
+}
+
+/// Re-grasp attempts after a failed verification.
+pub const MAX_RETRIES: u32 = 2;
+
+/// The transfer that puts right a single misplaced piece: from the square
+/// where vision sees a piece that should not be there to the square that
+/// should hold it (same colour); `None` when the difference is anything else.
+fn correction(
+    after: &Chess,
+    expected: &Occupancy,
+    seen: &Occupancy,
+) -> Option<crate::robot::planner::Transfer> {
+    use crate::robot::planner::{Place, Transfer};
+    use crate::vision::board::Cell;
+    let mut extra = Vec::new();
+    let mut missing = Vec::new();
+    for r in 0..8 {
+        for f in 0..8 {
+            let (e, s) = (expected.0[r][f], seen.0[r][f]);
+            if e != s {
+                let sq = shakmaty::Square::from_coords(
+                    shakmaty::File::new(f as u32),
+                    shakmaty::Rank::new(r as u32),
+                );
+                if e == Cell::Empty {
+                    extra.push((sq, s));
+                } else {
+                    missing.push((sq, e));
+                }
+            }
+        }
+    }
+    match (extra.as_slice(), missing.as_slice()) {
+        ([(from, c1)], [(to, c2)]) if c1 == c2 => {
+            let role = after.board().piece_at(*to)?.role;
+            Some(Transfer {
+                from: Place::Square(*from),
+                to: Place::Square(*to),
+                role,
+            })
+        }
+        _ => None,
+    }
 }
 
 /// Frames between vision readings while waiting for the board to settle, seconds of sim time.
@@ -370,30 +417,68 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
                 p
             };
             let expected = Occupancy::from_board(after.board());
-            let seen = lp.stable_reading();
-            let mut retries = 0;
-            match seen {
-                Ok(o) if o == expected => {}
-                Ok(o) => {
-                    vision_mismatches += 1;
-                    retries = 1;
-                    faults.push(Fault {
-                        ply,
-                        kind: "verify".into(),
-                        message: format!(
-                            "the camera sees {} after the robot's move, expected {}",
-                            o.field(),
-                            expected.field()
-                        ),
-                        recovered: false,
-                    });
+            if let Some((bump_ply, d)) = cfg.bump {
+                // Fault injection: something knocks the piece just placed.
+                if bump_ply == ply {
+                    if let Some(i) =
+                        placed_square(&reply, pos.turn()).and_then(|sq| lp.world.piece_on(sq))
+                    {
+                        lp.world.nudge_piece(i, d);
+                        lp.world.settle(1.0);
+                    }
                 }
-                Err(e) => faults.push(Fault {
-                    ply,
-                    kind: "vision".into(),
-                    message: e,
-                    recovered: false,
-                }),
+            }
+            let mut retries = 0;
+            loop {
+                match lp.stable_reading() {
+                    Ok(o) if o == expected => {
+                        if retries > 0 {
+                            if let Some(f) = faults.last_mut() {
+                                f.recovered = true;
+                            }
+                        }
+                        break;
+                    }
+                    Ok(o) if retries < MAX_RETRIES => {
+                        // Re-grasp and re-place: the piece vision sees where none
+                        // should be goes to the square that should hold it.
+                        retries += 1;
+                        let fix = correction(&after, &expected, &o);
+                        if retries == 1 {
+                            faults.push(Fault { ply, kind: "verify".into(), message: format!("the camera sees {} after the robot's move, expected {}; correcting", o.field(), expected.field()), recovered: false });
+                        }
+                        let Some(t) = fix else { break };
+                        let script = arm.script_for_transfers(&[t]).map_err(|e| e.to_string());
+                        let ran = script.and_then(|sc| {
+                            let mut d = SimDriver::new(&mut lp.world);
+                            arm.interpreter.run(&sc, &mut d).map_err(|e| e.to_string())
+                        });
+                        if ran.is_err() {
+                            break;
+                        }
+                        lp.world.settle(1.0);
+                    }
+                    Ok(o) => {
+                        vision_mismatches += 1;
+                        if let Some(f) = faults.last_mut() {
+                            f.message = format!(
+                                "after {retries} corrections the camera still sees {}, expected {}",
+                                o.field(),
+                                expected.field()
+                            );
+                        }
+                        break;
+                    }
+                    Err(e) => {
+                        faults.push(Fault {
+                            ply,
+                            kind: "vision".into(),
+                            message: e,
+                            recovered: false,
+                        });
+                        break;
+                    }
+                }
             }
             let target = reply.to();
             let placement = placed_square(&reply, pos.turn())

@@ -329,6 +329,13 @@ impl World {
         slots[free]
     }
 
+    /// Pushes a piece sideways by (dx, dy) mm (fault injection: a bump).
+    pub fn nudge_piece(&mut self, index: usize, d: [f64; 2]) {
+        let body = &mut self.physics.bodies[self.pieces[index].body];
+        let t = body.translation();
+        body.set_translation(Vector::new(t.x + m(d[0]), t.y + m(d[1]), t.z), true);
+    }
+
     // ── The simulated human's hand ───────────────────────────────────────
 
     /// Queues the hand to play a chess move physically: a captured piece goes

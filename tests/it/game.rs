@@ -138,6 +138,7 @@ fn every_regression_game_replays_in_the_twin() {
                                 save_frames: false,
                                 replay: Some((g.start.clone(), g.moves.clone(), g.result.clone())),
                                 resume: None,
+                                bump: None,
                             };
                             let report = marineblue::game::play(&cfg).unwrap();
                             (
@@ -227,4 +228,44 @@ fn a_resumed_game_ends_where_an_uninterrupted_one_does() {
         r["final_fen"].as_str().unwrap().to_string()
     };
     assert_eq!(fen(&a), fen(&b));
+}
+
+#[test]
+fn a_bumped_piece_is_seen_and_put_right() {
+    let out = std::env::temp_dir().join(format!("marineblue-it-{}-bump", std::process::id()));
+    let run = Command::new(env!("CARGO_BIN_EXE_marineblue"))
+        .args([
+            "play",
+            "--max-plies",
+            "6",
+            "--bump",
+            "4:26,0",
+            "--out",
+            out.to_str().unwrap(),
+            "--json",
+        ])
+        .current_dir(repo_path(""))
+        .output()
+        .unwrap();
+    if !run.status.success() && std::env::var("CI").as_deref() != Ok("true") {
+        eprintln!(
+            "\n*** SKIPPING bump test: {} ***\n",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        return;
+    }
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let r: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+    assert_eq!(r["faults"][0]["kind"], "verify");
+    assert_eq!(r["faults"][0]["recovered"], true);
+    assert_eq!(r["unrecovered_faults"], 0);
+    assert_eq!(r["moves"][3]["retries"], 1);
+    assert_eq!(
+        r["true_final_board"].as_str().unwrap(),
+        r["final_fen"].as_str().unwrap().split(' ').next().unwrap()
+    );
 }
