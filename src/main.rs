@@ -48,6 +48,12 @@ enum Command {
         /// Fault injection: after the robot's move at ply PLY, push the piece it placed by DX,DY mm.
         #[arg(long, value_name = "PLY:DX,DY", value_parser = parse_bump)]
         bump: Option<(usize, [f64; 2])>,
+        /// Fault injection: at human ply PLY the person first makes an illegal move.
+        #[arg(long, value_name = "PLY")]
+        illegal_at: Option<usize>,
+        /// Fault injection: at human ply PLY the hand stays over the board for S seconds.
+        #[arg(long, value_name = "PLY:S", value_parser = parse_linger)]
+        linger: Option<(usize, f64)>,
         #[arg(long)]
         json: bool,
     },
@@ -268,6 +274,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             frames,
             resume,
             bump,
+            illegal_at,
+            linger,
             json,
         } => {
             let (out, resume) = match resume {
@@ -306,6 +314,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 replay: None,
                 resume,
                 bump,
+                illegal_at,
+                linger,
             };
             let report = marineblue::game::play(&cfg)?;
             print_report(&report, &out, json)?;
@@ -356,6 +366,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 replay: Some((g.start.clone(), g.moves.clone(), g.result.clone())),
                 resume: None,
                 bump: None,
+                illegal_at: None,
+                linger: None,
             };
             let report = marineblue::game::play(&cfg)?;
             print_report(&report, &out, json)?;
@@ -896,5 +908,14 @@ fn parse_bump(s: &str) -> Result<(usize, [f64; 2]), String> {
             dx.parse().map_err(|_| bad())?,
             dy.parse().map_err(|_| bad())?,
         ],
+    ))
+}
+
+fn parse_linger(s: &str) -> Result<(usize, f64), String> {
+    let bad = || format!("{s:?}: expected PLY:SECONDS (e.g. 3:4)");
+    let (ply, t) = s.split_once(':').ok_or_else(bad)?;
+    Ok((
+        ply.parse().map_err(|_| bad())?,
+        t.parse().map_err(|_| bad())?,
     ))
 }

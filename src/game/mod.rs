@@ -67,6 +67,10 @@ pub struct GameConfig {
     /// Fault injection for testing recovery: after the robot's move at this
     /// ply, the piece it placed is pushed by (dx, dy) mm.
     pub bump: Option<(usize, [f64; 2])>,
+    /// Fault injection: at this human ply the person first makes an illegal move.
+    pub illegal_at: Option<usize>,
+    /// Fault injection: at this human ply the hand lingers over the board (seconds).
+    pub linger: Option<(usize, f64)>,
 }
 
 /// One ply in the report.
@@ -530,6 +534,39 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
                     legal[rng.random_range(0..legal.len())]
                 }
             };
+            if cfg.illegal_at == Some(ply) {
+                // Fault injection: the person first makes a move no rule allows.
+                match illegal_attempt(&pos, &mut lp.world) {
+                    Some((piece, home)) => {
+                        lp.world.run_hand(60.0);
+                        lp.world.settle(1.0);
+                        let verdict = lp
+                            .stable_reading()
+                            .map(|o| position::infer(&pos, &o, Role::Queen));
+                        let redo = matches!(verdict, Ok(Inference::Illegal { .. }));
+                        faults.push(Fault {
+                            ply,
+                            kind: "redo-your-move".into(),
+                            message: format!("an illegal change was seen ({verdict:?}): redo your move; the game state is unchanged"),
+                            recovered: redo,
+                        });
+                        // The person puts the piece back, then plays a proper move.
+                        lp.world.hand.push(crate::sim::hand::HandJob::Transfer {
+                            piece,
+                            to_mm: home,
+                            scatter: true,
+                        });
+                        lp.world.run_hand(60.0);
+                        lp.world.settle(1.0);
+                    }
+                    None => faults.push(Fault {
+                        ply,
+                        kind: "inject".into(),
+                        message: "no illegal move to make here".into(),
+                        recovered: true,
+                    }),
+                }
+            }
             if !lp.world.hand_play(&mv) {
                 faults.push(Fault {
                     ply,
@@ -540,7 +577,19 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
                 termination = "fault".into();
                 break;
             }
+            // The simulated person says "done" when the last piece is let go
+            // (the opponent interface); from here on only vision decides.
             lp.world.run_hand(120.0);
+            if let Some((linger_ply, seconds)) = cfg.linger {
+                if linger_ply == ply {
+                    // Fault injection: the hand comes back over the board and stays.
+                    lp.world.hand.push(crate::sim::hand::HandJob::Hover {
+                        at_mm: [120.0, 120.0, 70.0],
+                        seconds,
+                    });
+                    lp.world.run_for(1.0);
+                }
+            }
             lp.world.settle(1.0);
             let declared = mv.promotion().unwrap_or(Role::Queen);
             let detected = match lp.stable_reading() {
@@ -694,4 +743,38 @@ fn initial_board(cfg: &GameConfig) -> shakmaty::Board {
         return p.board().clone();
     }
     shakmaty::Board::default()
+}
+
+/// Starts an illegal human move on the twin: one of the side to move's pieces
+/// to an empty square no legal move reaches. Returns the piece and its home (mm).
+fn illegal_attempt(pos: &Chess, world: &mut World) -> Option<(usize, [f64; 2])> {
+    let legal = pos.legal_moves();
+    let board = pos.board();
+    for from in board.by_color(pos.turn()) {
+        for to in shakmaty::Square::ALL {
+            if board.piece_at(to).is_some()
+                || legal.iter().any(|m| m.from() == Some(from) && m.to() == to)
+            {
+                continue;
+            }
+            let piece = world.piece_on(from)?;
+            let home = crate::sim::frames::square_center_mm(
+                &world.scene,
+                u8::from(from.file()),
+                u8::from(from.rank()),
+            );
+            let dest = crate::sim::frames::square_center_mm(
+                &world.scene,
+                u8::from(to.file()),
+                u8::from(to.rank()),
+            );
+            world.hand.push(crate::sim::hand::HandJob::Transfer {
+                piece,
+                to_mm: dest,
+                scatter: true,
+            });
+            return Some((piece, home));
+        }
+    }
+    None
 }

@@ -139,6 +139,8 @@ fn every_regression_game_replays_in_the_twin() {
                                 replay: Some((g.start.clone(), g.moves.clone(), g.result.clone())),
                                 resume: None,
                                 bump: None,
+                                illegal_at: None,
+                                linger: None,
                             };
                             let report = marineblue::game::play(&cfg).unwrap();
                             (
@@ -268,4 +270,77 @@ fn a_bumped_piece_is_seen_and_put_right() {
         r["true_final_board"].as_str().unwrap(),
         r["final_fen"].as_str().unwrap().split(' ').next().unwrap()
     );
+}
+
+fn play_json(args: &[&str]) -> Option<serde_json::Value> {
+    let run = Command::new(env!("CARGO_BIN_EXE_marineblue"))
+        .args(args)
+        .current_dir(repo_path(""))
+        .output()
+        .unwrap();
+    if !run.status.success()
+        && std::env::var("CI").as_deref() != Ok("true")
+        && String::from_utf8_lossy(&run.stderr).contains("adapter")
+    {
+        eprintln!(
+            "\n*** SKIPPING: {} ***\n",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        return None;
+    }
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    Some(serde_json::from_slice(&run.stdout).unwrap())
+}
+
+#[test]
+fn an_illegal_human_move_is_redone_and_the_game_goes_on() {
+    let out = std::env::temp_dir().join(format!("marineblue-it-{}-illegal", std::process::id()));
+    let Some(r) = play_json(&[
+        "play",
+        "--max-plies",
+        "6",
+        "--illegal-at",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]) else {
+        return;
+    };
+    assert_eq!(r["faults"][0]["kind"], "redo-your-move");
+    assert_eq!(r["faults"][0]["recovered"], true);
+    assert_eq!(r["plies"], 6);
+    assert_eq!(r["unrecovered_faults"], 0);
+    assert_eq!(
+        r["true_final_board"].as_str().unwrap(),
+        r["final_fen"].as_str().unwrap().split(' ').next().unwrap()
+    );
+}
+
+#[test]
+fn a_hand_left_over_the_board_is_waited_for() {
+    let out = std::env::temp_dir().join(format!("marineblue-it-{}-linger", std::process::id()));
+    let Some(r) = play_json(&[
+        "play",
+        "--max-plies",
+        "4",
+        "--linger",
+        "3:5",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]) else {
+        return;
+    };
+    let m = &r["moves"][2];
+    assert_eq!(m["uci"], m["detected_uci"]);
+    assert!(
+        m["sim_seconds"].as_f64().unwrap() > r["moves"][0]["sim_seconds"].as_f64().unwrap() + 4.0,
+        "it waited for the hand"
+    );
+    assert_eq!(r["unrecovered_faults"], 0);
 }
