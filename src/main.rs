@@ -296,11 +296,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             };
             let scene_path = scene.display().to_string();
             let scene = load_scene(&scene)?;
-            let robot_color = match robot_color.as_str() {
-                "white" => shakmaty::Color::White,
-                "black" => shakmaty::Color::Black,
-                c => anyhow::bail!("--robot-color {c:?}: expected white or black"),
-            };
+            let robot_color = parse_color("--robot-color", &robot_color)?;
             let cfg = marineblue::game::GameConfig {
                 seed: seed.unwrap_or(scene.seed),
                 scene,
@@ -348,11 +344,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     games.len()
                 )
             })?;
-            let robot_color = match robot_color.as_str() {
-                "white" => shakmaty::Color::White,
-                "black" => shakmaty::Color::Black,
-                c => anyhow::bail!("--robot-color {c:?}: expected white or black"),
-            };
+            let robot_color = parse_color("--robot-color", &robot_color)?;
             let cfg = marineblue::game::GameConfig {
                 seed: seed.unwrap_or(scene.seed),
                 scene,
@@ -414,10 +406,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         } => {
             let scene = load_scene(&scene)?;
             let cal = marineblue::rig::calibrate_vision(&scene, seed.unwrap_or(scene.seed))?;
-            if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-                std::fs::create_dir_all(dir)
-                    .with_context(|| format!("cannot create {}", dir.display()))?;
-            }
+            create_parent(&out)?;
             cal.save(&out)
                 .with_context(|| format!("cannot write {}", out.display()))?;
             println!(
@@ -434,10 +423,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         } => {
             let scene = load_scene(&scene)?;
             let cal = marineblue::rig::calibrate_robot(&scene, seed.unwrap_or(scene.seed))?;
-            if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-                std::fs::create_dir_all(dir)
-                    .with_context(|| format!("cannot create {}", dir.display()))?;
-            }
+            create_parent(&out)?;
             cal.save(&out)
                 .with_context(|| format!("cannot write {}", out.display()))?;
             let rms: Vec<String> = cal
@@ -918,4 +904,21 @@ fn parse_linger(s: &str) -> Result<(usize, f64), String> {
         ply.parse().map_err(|_| bad())?,
         t.parse().map_err(|_| bad())?,
     ))
+}
+
+/// Creates the folder a file is to be written in.
+fn create_parent(file: &Path) -> anyhow::Result<()> {
+    if let Some(dir) = file.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    Ok(())
+}
+
+/// `white` or `black`.
+fn parse_color(flag: &str, value: &str) -> anyhow::Result<shakmaty::Color> {
+    match value {
+        "white" => Ok(shakmaty::Color::White),
+        "black" => Ok(shakmaty::Color::Black),
+        c => anyhow::bail!("{flag} {c:?}: expected white or black"),
+    }
 }

@@ -10,7 +10,7 @@ use std::path::Path;
 use std::time::Duration;
 
 use shakmaty::fen::Fen;
-use shakmaty::{CastlingMode, Chess, EnPassantMode, Move, Position};
+use shakmaty::{CastlingMode, Chess, EnPassantMode, Move};
 
 use super::uci::{ChildTransport, Transport, HANDSHAKE_TIMEOUT};
 use super::{legal_answer, Engine, EngineError, EngineMove, Limits, Score, SearchInfo};
@@ -148,18 +148,8 @@ impl<T: Transport> Engine for CecpEngine<T> {
         moves: &[Move],
         limits: &Limits,
     ) -> Result<EngineMove, EngineError> {
-        let mut pos = start.clone();
-        for m in moves {
-            pos.play_unchecked(*m);
-        }
-        if pos.legal_moves().is_empty() {
-            return Err(EngineError::NoMove);
-        }
-        let limits = if limits.is_empty() {
-            self.limits
-        } else {
-            *limits
-        };
+        let pos = super::position_to_move(start, moves)?;
+        let limits = limits.or(&self.limits);
         self.io.send("new")?;
         self.io.send("force")?;
         if *start != Chess::default() {

@@ -34,6 +34,31 @@ impl Limits {
     pub fn is_empty(&self) -> bool {
         self.depth.is_none() && self.movetime_ms.is_none() && self.nodes.is_none()
     }
+
+    /// These limits, or `fallback` when these are empty.
+    pub fn or(&self, fallback: &Limits) -> Limits {
+        if self.is_empty() {
+            *fallback
+        } else {
+            *self
+        }
+    }
+}
+
+/// The position after `moves` from `start`, where a move is wanted.
+///
+/// # Errors
+/// [`EngineError::NoMove`] when the game is over there.
+pub fn position_to_move(start: &Chess, moves: &[Move]) -> Result<Chess, EngineError> {
+    use shakmaty::Position;
+    let mut pos = start.clone();
+    for m in moves {
+        pos.play_unchecked(*m);
+    }
+    if pos.legal_moves().is_empty() {
+        return Err(EngineError::NoMove);
+    }
+    Ok(pos)
 }
 
 /// An evaluation from the side to move's point of view.

@@ -13,7 +13,7 @@ use std::sync::mpsc::{self, Receiver, RecvTimeoutError};
 use std::time::Duration;
 
 use shakmaty::fen::Fen;
-use shakmaty::{CastlingMode, Chess, EnPassantMode, Move, Position};
+use shakmaty::{CastlingMode, Chess, EnPassantMode, Move};
 
 use super::{legal_answer, Engine, EngineError, EngineMove, Limits, Score, SearchInfo};
 
@@ -242,18 +242,8 @@ impl<T: Transport> Engine for UciEngine<T> {
         moves: &[Move],
         limits: &Limits,
     ) -> Result<EngineMove, EngineError> {
-        let mut pos = start.clone();
-        for m in moves {
-            pos.play_unchecked(*m);
-        }
-        if pos.legal_moves().is_empty() {
-            return Err(EngineError::NoMove);
-        }
-        let limits = if limits.is_empty() {
-            self.limits
-        } else {
-            *limits
-        };
+        let pos = super::position_to_move(start, moves)?;
+        let limits = limits.or(&self.limits);
         self.io.send(&position_command(start, moves))?;
         let (go, timeout) = go_command(&limits);
         self.io.send(&go)?;

@@ -357,23 +357,11 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
     write_pgn(&moves, "*").map_err(io(&cfg.out))?;
     while moves.len() < cfg.max_plies {
         if replaying && moves.len() >= script.len() {
-            termination = if pos.is_checkmate() {
-                "checkmate".into()
-            } else if pos.is_stalemate() {
-                "stalemate".into()
-            } else {
-                "end-of-pgn".into()
-            };
+            termination = ending(&pos).unwrap_or("end-of-pgn").into();
             break;
         }
         if pos.is_game_over() {
-            termination = if pos.is_checkmate() {
-                "checkmate".into()
-            } else if pos.is_stalemate() {
-                "stalemate".into()
-            } else {
-                "draw".into()
-            };
+            termination = ending(&pos).unwrap_or("draw").into();
             break;
         }
         let ply = moves.len() + 1;
@@ -645,13 +633,7 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
         write_pgn(&moves, "*").map_err(io(&cfg.out))?;
     }
     if termination == "max-plies" && pos.is_game_over() {
-        termination = if pos.is_checkmate() {
-            "checkmate".into()
-        } else if pos.is_stalemate() {
-            "stalemate".into()
-        } else {
-            "draw".into()
-        };
+        termination = ending(&pos).unwrap_or("draw").into();
     }
     let result = match termination.as_str() {
         "checkmate" => {
@@ -777,4 +759,15 @@ fn illegal_attempt(pos: &Chess, world: &mut World) -> Option<(usize, [f64; 2])> 
         }
     }
     None
+}
+
+/// How a finished position ended: checkmate or stalemate (`None` otherwise).
+fn ending(pos: &Chess) -> Option<&'static str> {
+    if pos.is_checkmate() {
+        Some("checkmate")
+    } else if pos.is_stalemate() {
+        Some("stalemate")
+    } else {
+        None
+    }
 }
