@@ -377,15 +377,37 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
             };
             let reply = match chosen {
                 Ok(m) => m,
-                Err(e) => {
+                Err(first) => {
+                    // An engine that crashed, hung or answered nonsense: restart
+                    // it once, then fall back to the built-in engine.
+                    let retry = cfg.robot_engine.open().and_then(|mut e| {
+                        e.new_game()?;
+                        let r = e.best_move(&start, &moves, &Limits::default())?;
+                        Ok((e, r.mv))
+                    });
+                    let (engine, m, how) = match retry {
+                        Ok((e, m)) => (e, m, "restarted it".to_string()),
+                        Err(second) => {
+                            let mut b: Box<dyn Engine> =
+                                Box::new(crate::engine::builtin::Builtin::new(Limits::default()));
+                            match b.best_move(&start, &moves, &Limits::default()) {
+                                Ok(r) => (b, r.mv, format!("the restart failed too ({second}); fell back to the built-in engine")),
+                                Err(e) => {
+                                    faults.push(Fault { ply, kind: "engine".into(), message: format!("{first}; {second}; {e}"), recovered: false });
+                                    termination = "fault".into();
+                                    break;
+                                }
+                            }
+                        }
+                    };
                     faults.push(Fault {
                         ply,
                         kind: "engine".into(),
-                        message: e.to_string(),
-                        recovered: false,
+                        message: format!("{first}: {how}"),
+                        recovered: true,
                     });
-                    termination = "fault".into();
-                    break;
+                    robot_engine = Some(engine);
+                    m
                 }
             };
             let played = {

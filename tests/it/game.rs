@@ -344,3 +344,43 @@ fn a_hand_left_over_the_board_is_waited_for() {
     );
     assert_eq!(r["unrecovered_faults"], 0);
 }
+
+#[test]
+fn an_engine_answering_nonsense_is_restarted_then_replaced_by_the_builtin() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = std::env::temp_dir().join(format!("marineblue-it-{}-badengine", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let engine = dir.join("broken-uci.sh");
+    std::fs::write(
+        &engine,
+        "#!/bin/sh\nwhile read line; do case \"$line\" in uci) echo 'id name Broken'; echo uciok;; isready) echo readyok;; go*) echo 'bestmove a1a1';; quit) exit 0;; esac; done\n",
+    )
+    .unwrap();
+    std::fs::set_permissions(&engine, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let spec = format!("uci:{}", engine.display());
+    let out = dir.join("out");
+    let Some(r) = play_json(&[
+        "play",
+        "--max-plies",
+        "4",
+        "--robot-engine",
+        &spec,
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]) else {
+        return;
+    };
+    assert_eq!(r["faults"][0]["kind"], "engine");
+    assert_eq!(r["faults"][0]["recovered"], true);
+    assert!(
+        r["faults"][0]["message"]
+            .as_str()
+            .unwrap()
+            .contains("built-in"),
+        "{}",
+        r["faults"][0]["message"]
+    );
+    assert_eq!(r["plies"], 4);
+    assert_eq!(r["unrecovered_faults"], 0);
+}
