@@ -173,15 +173,18 @@ pub fn transfers(
                         graves.reserve_used[k] = true;
                         Place::Reserve(color)
                     } else {
+                        // The one in the lowest-numbered slot (a person's habit too).
+                        let wanted = Piece {
+                            color,
+                            role: new_role,
+                        };
                         let i = graves
                             .pieces
                             .iter()
-                            .position(|(p, _)| {
-                                *p == Piece {
-                                    color,
-                                    role: new_role,
-                                }
-                            })
+                            .enumerate()
+                            .filter(|(_, (p, _))| *p == wanted)
+                            .min_by_key(|(_, (_, slot))| *slot)
+                            .map(|(i, _)| i)
                             .ok_or(PlanError::NoPromotionPiece {
                                 color,
                                 role: new_role,

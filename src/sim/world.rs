@@ -449,10 +449,20 @@ impl World {
                 return Some(q);
             }
         }
-        (0..self.pieces.len()).find(|i| {
-            let p = &self.pieces[*i];
-            p.piece == (Piece { color, role }) && self.location(*i) == Location::OffBoard
-        })
+        // The piece of that type in the lowest-numbered graveyard slot.
+        let wanted = Piece { color, role };
+        let off_board =
+            |i: usize| self.pieces[i].piece == wanted && self.location(i) == Location::OffBoard;
+        for slot in self.scene.graveyard.grid(color).slots_mm() {
+            let found = (0..self.pieces.len()).find(|i| {
+                let (c, _) = self.piece_pose_mm(*i);
+                off_board(*i) && (c[0] - slot[0]).hypot(c[1] - slot[1]) < 10.0
+            });
+            if found.is_some() {
+                return found;
+            }
+        }
+        (0..self.pieces.len()).find(|i| off_board(*i))
     }
 
     // ── What the camera sees ─────────────────────────────────────────────
