@@ -50,6 +50,13 @@ pub struct BenchReport {
     pub placement_max_neighbour_disturbance_mm: Option<f64>,
     pub placement_knocked_over: usize,
     pub placement_failed_moves: usize,
+    /// The default `play` game (built-in engines, robot Black), wall seconds.
+    pub game_wall_s: Option<f64>,
+    /// Its simulated seconds per wall second.
+    pub game_sim_to_wall: Option<f64>,
+    pub game_plies: usize,
+    /// Where its wall time went.
+    pub game_wall_breakdown: Option<crate::game::WallBreakdown>,
 }
 
 /// Runs every benchmark.
@@ -65,6 +72,7 @@ pub fn run(scene: &Scene) -> Result<BenchReport, String> {
     let v = vision(scene).ok();
     let (ik_us, robix_rate) = (ik_speed(scene), robix_speed());
     let p = placement(scene, 200);
+    let g = default_game(scene);
     Ok(BenchReport {
         physics_realtime_factor: factor,
         physics_us_per_step: us,
@@ -84,6 +92,10 @@ pub fn run(scene: &Scene) -> Result<BenchReport, String> {
         placement_max_neighbour_disturbance_mm: p.as_ref().ok().map(|p| p.max_neighbour_mm),
         placement_knocked_over: p.as_ref().map_or(0, |p| p.knocked_over),
         placement_failed_moves: p.as_ref().map_or(0, |p| p.failed),
+        game_wall_s: g.as_ref().map(|r| r.wall_seconds),
+        game_sim_to_wall: g.as_ref().map(|r| r.sim_to_wall),
+        game_plies: g.as_ref().map_or(0, |r| r.plies),
+        game_wall_breakdown: g.as_ref().map(|r| r.wall_breakdown),
     })
 }
 
@@ -418,4 +430,28 @@ fn engine_speed() -> f64 {
     } else {
         0.0
     }
+}
+
+/// The default game, with its records in a temporary folder.
+fn default_game(scene: &Scene) -> Option<crate::game::Report> {
+    let out = std::env::temp_dir().join(format!("marineblue-bench-game-{}", std::process::id()));
+    let cfg = crate::game::GameConfig {
+        scene: scene.clone(),
+        scene_path: crate::scene::DEFAULT_SCENE_PATH.into(),
+        seed: scene.seed,
+        robot_color: shakmaty::Color::Black,
+        robot_engine: "builtin".parse().ok()?,
+        human: "engine:builtin:depth=2".parse().ok()?,
+        max_plies: 200,
+        out: out.clone(),
+        save_frames: false,
+        replay: None,
+        resume: None,
+        bump: None,
+        illegal_at: None,
+        linger: None,
+    };
+    let r = crate::game::play(&cfg).ok();
+    let _ = std::fs::remove_dir_all(out);
+    r
 }

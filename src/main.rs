@@ -588,6 +588,12 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     println!("vision_move_accuracy     {mv:.4}");
                 }
                 println!("engine_nodes_per_s       {:.0}", report.engine_nodes_per_s);
+                if let (Some(w), Some(r)) = (report.game_wall_s, report.game_sim_to_wall) {
+                    println!(
+                        "game_wall_s              {w:.2}  ({} plies, {r:.0}× real time)",
+                        report.game_plies
+                    );
+                }
                 println!("ik_us_per_solve          {:.2}", report.ik_us_per_solve);
                 println!(
                     "robix_commands_per_s     {:.0}",

@@ -96,6 +96,21 @@ pub struct Fault {
     pub recovered: bool,
 }
 
+/// Where the wall time of a game went, seconds.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct WallBreakdown {
+    /// Rendering camera frames (including readback and sensor effects).
+    pub render_s: f64,
+    /// Vision: classification, board, occupancy.
+    pub vision_s: f64,
+    /// Engine searches (both sides).
+    pub engine_s: f64,
+    /// Calibration of vision and robot in the twin at the start.
+    pub calibration_s: f64,
+    /// Everything else: physics stepping, Robix, planning, records.
+    pub physics_and_control_s: f64,
+}
+
 /// `report.json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct Report {
@@ -116,6 +131,9 @@ pub struct Report {
     pub faults: Vec<Fault>,
     /// Which pieces lie knocked over, and where (board frame, mm).
     pub knocked_over: Vec<String>,
+    /// Simulated seconds per wall second over the whole game.
+    pub sim_to_wall: f64,
+    pub wall_breakdown: WallBreakdown,
     pub scene: String,
     pub seed: u64,
     pub robot_color: String,
@@ -214,6 +232,7 @@ const READ_INTERVAL_S: f64 = 0.2;
 const READ_TIMEOUT_S: f64 = 20.0;
 
 struct Loop {
+    timing: WallBreakdown,
     /// A small copy of the last verified frame of every ply.
     thumbnails: Vec<image::RgbImage>,
     world: World,
@@ -232,9 +251,11 @@ impl Loop {
         self.debounce.reset();
         let t0 = self.world.clock.now_s();
         loop {
+            let t = Instant::now();
             self.camera
                 .capture_into(&self.world, &mut self.frame)
                 .map_err(|e| e.to_string())?;
+            self.timing.render_s += t.elapsed().as_secs_f64();
             if self.save_frames {
                 let p = self
                     .out
@@ -242,10 +263,12 @@ impl Loop {
                 let _ = self.frame.save(p);
                 self.frames_saved += 1;
             }
+            let t = Instant::now();
             let reading = match self.vision.analyse(&self.frame) {
                 Ok(r) if !r.occluded => Some(r.occupancy),
                 _ => None,
             };
+            self.timing.vision_s += t.elapsed().as_secs_f64();
             if let Some(o) = self.debounce.feed(reading) {
                 return Ok(o);
             }
@@ -273,10 +296,13 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
         std::fs::create_dir_all(&f).map_err(io(&f))?;
     }
     let scene = &cfg.scene;
+    let t_cal = Instant::now();
     let vision_cal = rig::calibrate_vision(scene, cfg.seed)?;
     let robot_cal = rig::calibrate_robot(scene, cfg.seed)?;
+    let calibration_s = t_cal.elapsed().as_secs_f64();
     let debounce = Debounce::new(vision_cal.debounce_frames);
     let mut lp = Loop {
+        timing: WallBreakdown::default(),
         thumbnails: Vec::new(),
         world: World::new(scene, &initial_board(cfg), cfg.seed),
         camera: Camera::new(scene, cfg.seed).map_err(rig::RigError::from)?,
@@ -355,6 +381,17 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
         std::fs::write(cfg.out.join("game.pgn"), text)
     };
     write_pgn(&moves, "*").map_err(io(&cfg.out))?;
+    let planned = if replaying {
+        script.len()
+    } else {
+        cfg.max_plies.min(400)
+    };
+    let progress = indicatif::ProgressBar::new(planned as u64);
+    progress.set_style(
+        indicatif::ProgressStyle::with_template("{spinner} ply {pos}/{len} {wide_bar} {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    progress.set_position(moves.len() as u64);
     while moves.len() < cfg.max_plies {
         if replaying && moves.len() >= script.len() {
             termination = ending(&pos).unwrap_or("end-of-pgn").into();
@@ -524,9 +561,14 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
                 wall_ms: t_ply.elapsed().as_millis() as u64,
             }
         } else {
-            let mv = match human_engine.as_mut() {
+            let t_engine = Instant::now();
+            let human_choice = human_engine
+                .as_mut()
+                .map(|e| e.best_move(&start, &moves, &Limits::default()));
+            lp.timing.engine_s += t_engine.elapsed().as_secs_f64();
+            let mv = match human_choice {
                 _ if replaying => script[moves.len()],
-                Some(e) => match e.best_move(&start, &moves, &Limits::default()) {
+                Some(choice) => match choice {
                     Ok(r) => r.mv,
                     Err(err) => {
                         faults.push(Fault {
@@ -671,7 +713,14 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
     }
     .to_string();
     write_pgn(&moves, &result).map_err(io(&cfg.out))?;
+    progress.finish_and_clear();
     let robot_moves = records.iter().filter(|r| r.by == "robot").count();
+    let wall_seconds = t_wall.elapsed().as_secs_f64();
+    let mut timing = lp.timing;
+    timing.calibration_s = calibration_s;
+    timing.physics_and_control_s =
+        (wall_seconds - timing.render_s - timing.vision_s - timing.engine_s - timing.calibration_s)
+            .max(0.0);
     let report = Report {
         result,
         termination,
@@ -691,7 +740,7 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
         vision_mismatches,
         unrecovered_faults: faults.iter().filter(|f| !f.recovered).count(),
         sim_seconds: lp.world.clock.now_s(),
-        wall_seconds: t_wall.elapsed().as_secs_f64(),
+        wall_seconds,
         faults,
         knocked_over: (0..lp.world.pieces.len())
             .filter(|i| lp.world.location(*i) == crate::sim::Location::KnockedOver)
@@ -703,6 +752,8 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
                 )
             })
             .collect(),
+        sim_to_wall: lp.world.clock.now_s() / wall_seconds.max(1e-9),
+        wall_breakdown: timing,
         scene: cfg.scene_path.clone(),
         seed: cfg.seed,
         robot_color: if cfg.robot_color == Color::White {
