@@ -450,6 +450,7 @@ fn default_game(scene: &Scene) -> Option<crate::game::Report> {
         bump: None,
         illegal_at: None,
         linger: None,
+        intrude: None,
     };
     let r = crate::game::play(&cfg).ok();
     let _ = std::fs::remove_dir_all(out);

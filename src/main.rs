@@ -54,6 +54,9 @@ enum Command {
         /// Fault injection: at human ply PLY the hand stays over the board for S seconds.
         #[arg(long, value_name = "PLY:S", value_parser = parse_linger)]
         linger: Option<(usize, f64)>,
+        /// Fault injection: during the robot's move at ply PLY a hand reaches over the board for S seconds.
+        #[arg(long, value_name = "PLY:S", value_parser = parse_linger)]
+        intrude: Option<(usize, f64)>,
         #[arg(long)]
         json: bool,
     },
@@ -276,6 +279,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             bump,
             illegal_at,
             linger,
+            intrude,
             json,
         } => {
             let (out, resume) = match resume {
@@ -312,6 +316,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 bump,
                 illegal_at,
                 linger,
+                intrude,
             };
             let report = marineblue::game::play(&cfg)?;
             print_report(&report, &out, json)?;
@@ -360,6 +365,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 bump: None,
                 illegal_at: None,
                 linger: None,
+                intrude: None,
             };
             let report = marineblue::game::play(&cfg)?;
             print_report(&report, &out, json)?;

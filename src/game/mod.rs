@@ -14,6 +14,8 @@ use rand::{Rng, SeedableRng};
 use serde::Serialize;
 use shakmaty::{CastlingMode, Chess, Color, Move, Position, Role};
 
+mod safety;
+
 use crate::engine::{Engine, EngineSpec, Limits};
 use crate::render::Camera;
 use crate::rig::{self, RobotArm};
@@ -71,6 +73,8 @@ pub struct GameConfig {
     pub illegal_at: Option<usize>,
     /// Fault injection: at this human ply the hand lingers over the board (seconds).
     pub linger: Option<(usize, f64)>,
+    /// Fault injection: during the robot's move at this ply a hand reaches over the board (seconds).
+    pub intrude: Option<(usize, f64)>,
 }
 
 /// One ply in the report.
@@ -231,7 +235,7 @@ const READ_INTERVAL_S: f64 = 0.2;
 /// Longest the loop waits for a stable, unoccluded reading, seconds of sim time.
 const READ_TIMEOUT_S: f64 = 20.0;
 
-struct Loop {
+pub(crate) struct Loop {
     timing: WallBreakdown,
     /// A small copy of the last verified frame of every ply.
     thumbnails: Vec<image::RgbImage>,
@@ -447,10 +451,31 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
                     m
                 }
             };
-            let played = {
-                let mut d = SimDriver::new(&mut lp.world);
-                arm.play(pos.board(), &reply, &mut d)
+            if let Some((intrude_ply, seconds)) = cfg.intrude {
+                if intrude_ply == ply {
+                    // Fault injection: a hand reaches over the human's side of the board.
+                    lp.world.hand.push(crate::sim::hand::HandJob::Hover {
+                        at_mm: [75.0, 45.0, 70.0],
+                        seconds,
+                    });
+                }
+            }
+            let cal = arm.commands.calibration.clone();
+            let (played, paused_s) = {
+                let mut d = safety::GuardedDriver::new(&mut lp, &cal);
+                let r = arm.play(pos.board(), &reply, &mut d);
+                (r, d.paused_s)
             };
+            if paused_s > 0.0 {
+                faults.push(Fault {
+                    ply,
+                    kind: "safety".into(),
+                    message: format!(
+                        "something was over the board: the arm waited {paused_s:.1} s"
+                    ),
+                    recovered: true,
+                });
+            }
             if let Err(e) = played {
                 faults.push(Fault {
                     ply,

@@ -141,6 +141,7 @@ fn every_regression_game_replays_in_the_twin() {
                                 bump: None,
                                 illegal_at: None,
                                 linger: None,
+                                intrude: None,
                             };
                             let report = marineblue::game::play(&cfg).unwrap();
                             (
@@ -383,4 +384,32 @@ fn an_engine_answering_nonsense_is_restarted_then_replaced_by_the_builtin() {
     );
     assert_eq!(r["plies"], 4);
     assert_eq!(r["unrecovered_faults"], 0);
+}
+
+#[test]
+fn a_hand_reaching_in_during_a_robot_move_pauses_the_arm() {
+    let out = std::env::temp_dir().join(format!("marineblue-it-{}-intrude", std::process::id()));
+    let Some(r) = play_json(&[
+        "play",
+        "--max-plies",
+        "2",
+        "--intrude",
+        "2:5",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]) else {
+        return;
+    };
+    assert_eq!(r["faults"][0]["kind"], "safety");
+    assert_eq!(r["faults"][0]["recovered"], true);
+    assert!(
+        r["moves"][1]["sim_seconds"].as_f64().unwrap() > 9.0,
+        "the arm waited for the hand"
+    );
+    assert_eq!(r["unrecovered_faults"], 0);
+    assert_eq!(
+        r["true_final_board"].as_str().unwrap(),
+        r["final_fen"].as_str().unwrap().split(' ').next().unwrap()
+    );
 }

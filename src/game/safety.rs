@@ -1,0 +1,145 @@
+//! Safety: the arm does not go on while something that is neither board,
+//! piece nor the arm itself is over the board.
+//!
+//! A wrapper driver (cross-cutting, not a flag in each backend): before it
+//! hands the next native command on, it looks with the camera (at most once a
+//! second of sim time) and waits, pausing, while a square the arm is not over
+//! shows *other* pixels. Which squares the arm is over comes from robot
+//! control's own knowledge: the calibrated forward kinematics of the servo
+//! set-points it commanded, mapped into board squares by the trained board map.
+//! Motion already issued finishes (the controller cannot be stopped mid-move);
+//! the command layer's moves are short, so a pause takes effect within a step.
+
+use nalgebra::{Matrix3, Vector3};
+
+use crate::robot::calibration::RobotCalibration;
+use crate::robot::driver::{DriverError, ServoDriver};
+use crate::sim::driver::SimDriver;
+
+use super::Loop;
+
+/// How often the camera looks during robot motion, seconds of sim time.
+pub const LOOK_INTERVAL_S: f64 = 1.0;
+/// Squares within this distance of the arm's segments count as the arm's, mm.
+pub const ARM_MARGIN_MM: f64 = 30.0;
+/// Share of *other* pixels on a square that means an intruder.
+pub const INTRUDER_SHARE: f64 = 0.25;
+/// Longest wait for the board to clear, seconds of sim time.
+pub const CLEAR_TIMEOUT_S: f64 = 60.0;
+
+/// The guarded driver: the twin's driver, with eyes.
+pub(crate) struct GuardedDriver<'a> {
+    pub lp: &'a mut Loop,
+    pub calibration: &'a RobotCalibration,
+    last_look_s: f64,
+    /// Seconds of sim time spent paused.
+    pub paused_s: f64,
+}
+
+impl<'a> GuardedDriver<'a> {
+    pub fn new(lp: &'a mut Loop, calibration: &'a RobotCalibration) -> GuardedDriver<'a> {
+        GuardedDriver {
+            lp,
+            calibration,
+            last_look_s: f64::MIN,
+            paused_s: 0.0,
+        }
+    }
+
+    /// Squares (file, rank) the arm is over, from the commanded set-points.
+    fn arm_squares(&self) -> [[bool; 8]; 8] {
+        let cal = self.calibration;
+        let arm = cal.arm_model();
+        let units: Vec<f64> = (0..4)
+            .map(|i| self.lp.world.arm.commanded_units(i))
+            .collect();
+        let j: Vec<f64> = (0..4).map(|i| cal.maps[i].angle_deg(units[i])).collect();
+        let [l1, l2, l3] = [arm.l1_mm, arm.l2_mm, arm.effective_length_mm(j[3])];
+        let (h1, h2, h3) = (
+            j[0].to_radians(),
+            (j[0] + j[1]).to_radians(),
+            (j[0] + j[1] + j[2]).to_radians(),
+        );
+        let p1 = [l1 * h1.cos(), l1 * h1.sin()];
+        let p2 = [p1[0] + l2 * h2.cos(), p1[1] + l2 * h2.sin()];
+        let p3 = [p2[0] + l3 * h3.cos(), p2[1] + l3 * h3.sin()];
+        let m = cal.robot_from_board;
+        let a = Matrix3::new(m[0], m[1], m[2], m[3], m[4], m[5], 0.0, 0.0, 1.0);
+        let inv = a.try_inverse().unwrap_or_else(Matrix3::identity);
+        let board = |p: [f64; 2]| {
+            let v = inv * Vector3::new(p[0], p[1], 1.0);
+            [v.x, v.y]
+        };
+        let mut samples = Vec::with_capacity(64);
+        for (s, e) in [([0.0, 0.0], p1), (p1, p2), (p2, p3)] {
+            for k in 0..=16 {
+                let t = k as f64 / 16.0;
+                samples.push(board([s[0] + (e[0] - s[0]) * t, s[1] + (e[1] - s[1]) * t]));
+            }
+        }
+        let mut mask = [[false; 8]; 8];
+        for (r, row) in mask.iter_mut().enumerate() {
+            for (f, cell) in row.iter_mut().enumerate() {
+                let c = [(f as f64 + 0.5) * 30.0, (r as f64 + 0.5) * 30.0];
+                *cell = samples
+                    .iter()
+                    .any(|p| (p[0] - c[0]).hypot(p[1] - c[1]) < ARM_MARGIN_MM);
+            }
+        }
+        mask
+    }
+
+    /// Whether the board is clear of intruders now (takes a frame).
+    fn clear(&mut self) -> bool {
+        let t = std::time::Instant::now();
+        let captured = self
+            .lp
+            .camera
+            .capture_into(&self.lp.world, &mut self.lp.frame);
+        self.lp.timing.render_s += t.elapsed().as_secs_f64();
+        if captured.is_err() {
+            return true;
+        }
+        let t = std::time::Instant::now();
+        let analysed = self.lp.vision.analyse(&self.lp.frame);
+        self.lp.timing.vision_s += t.elapsed().as_secs_f64();
+        let Ok(reading) = analysed else {
+            // No board found: something large covers the frame.
+            return false;
+        };
+        let arm = self.arm_squares();
+        !(0..8).any(|r| (0..8).any(|f| !arm[r][f] && reading.evidence[r][f].other > INTRUDER_SHARE))
+    }
+
+    fn wait_until_clear(&mut self) -> Result<(), DriverError> {
+        let now = self.lp.world.clock.now_s();
+        if now - self.last_look_s < LOOK_INTERVAL_S {
+            return Ok(());
+        }
+        self.last_look_s = now;
+        let t0 = now;
+        while !self.clear() {
+            if self.lp.world.clock.now_s() - t0 > CLEAR_TIMEOUT_S {
+                return Err(DriverError::Timeout {
+                    seconds: CLEAR_TIMEOUT_S,
+                });
+            }
+            SimDriver::new(&mut self.lp.world).pause(0.25)?;
+            self.paused_s += 0.25;
+        }
+        Ok(())
+    }
+}
+
+impl ServoDriver for GuardedDriver<'_> {
+    fn send(&mut self, native: &str) -> Result<(), DriverError> {
+        self.wait_until_clear()?;
+        SimDriver::new(&mut self.lp.world).send(native)
+    }
+    fn wait_motion(&mut self) -> Result<(), DriverError> {
+        SimDriver::new(&mut self.lp.world).wait_motion()
+    }
+    fn pause(&mut self, seconds: f64) -> Result<(), DriverError> {
+        SimDriver::new(&mut self.lp.world).pause(seconds)
+    }
+}
