@@ -81,6 +81,9 @@ pub struct CommandLayer {
 pub const VERTICAL_STEP_MM: f64 = 5.0;
 /// The last part of a vertical move goes in one move of this size, mm.
 pub const FINAL_STEP_MM: f64 = 15.0;
+/// In the final move each of servos 1–3 changes by at least this, units
+/// (more than a hobby servo's dead band).
+pub const MIN_FINAL_CHANGE_UNITS: i32 = 20;
 
 impl CommandLayer {
     pub fn new(
@@ -189,9 +192,35 @@ impl CommandLayer {
                         .map(|k| z0 + span.signum() * head * k as f64 / n as f64)
                         .collect();
                     heights.push(height_mm);
-                    for z in heights {
+                    let last = heights.len() - 1;
+                    for (k, z) in heights.into_iter().enumerate() {
                         let r = self.arm.solve_keeping(p, z, gamma, elbow);
-                        let units = self.units_for(&r, p, z)?;
+                        let mut units = self.units_for(&r, p, z)?;
+                        if k == last {
+                            // A servo that would move less than its dead band might not
+                            // move at all: step it back first, so the final move takes
+                            // it there from a known side.
+                            let before = [
+                                self.targets[0],
+                                self.targets[1],
+                                self.targets[2],
+                                self.targets[3],
+                            ];
+                            let mut pre = before;
+                            let mut needed = false;
+                            for i in 0..3 {
+                                if (units[i] - before[i]).abs() < MIN_FINAL_CHANGE_UNITS {
+                                    let dir = if units[i] >= before[i] { 1 } else { -1 };
+                                    pre[i] = units[i] - dir * MIN_FINAL_CHANGE_UNITS;
+                                    needed = true;
+                                }
+                            }
+                            if needed {
+                                self.emit_move(&mut out, pre);
+                                // Re-derive the final units: the direction may have changed.
+                                units = self.units_for(&r, p, z)?;
+                            }
+                        }
                         self.emit_move(&mut out, units);
                     }
                     self.over = Some((p, height_mm, gamma, elbow));

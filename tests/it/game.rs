@@ -92,11 +92,9 @@ fn a_short_game_plays_with_camera_feedback_and_writes_its_records() {
 /// human side by the hand and vision, the robot side by the arm), two at a
 /// time on the two cores.
 ///
-/// Asserted: every move played, the final position equal to the PGN's, the
-/// pieces truly standing where the game says, no vision mismatch, no
-/// unrecovered fault. Printed, not yet asserted (issue "The game" is open on
-/// them): knocked-over pieces (one graveyard piece in game 3) and the
-/// 3 mm placement bound (3.3 mm once in game 5).
+/// Asserted per game: every move played, the final position equal to the
+/// PGN's, the pieces truly standing where the game says, no vision mismatch,
+/// no unrecovered fault, no piece knocked over, every placement within 3 mm.
 #[test]
 fn every_regression_game_replays_in_the_twin() {
     let text = std::fs::read_to_string(repo_path("tests/data/regression.pgn")).unwrap();
@@ -177,6 +175,12 @@ fn every_regression_game_replays_in_the_twin() {
         );
         assert_eq!(r.vision_mismatches, 0, "game {n}");
         assert_eq!(r.unrecovered_faults, 0, "game {n}: {:?}", r.faults);
+        assert_eq!(r.pieces_knocked_over, 0, "game {n}: {:?}", r.knocked_over);
+        assert!(
+            r.max_placement_error_mm <= 3.0,
+            "game {n}: placement {:.2} mm",
+            r.max_placement_error_mm
+        );
     }
 }
 
