@@ -27,6 +27,11 @@ pub fn arm_model(scene: &Scene) -> ArmModel {
         max_deg: bends[i] + 80.0,
         mid_deg: bends[i],
     };
+    with_drawing_lengths(a, [j(0), j(1), j(2), j(3)])
+}
+
+/// An arm model with the drawing's lengths and the given joint travel.
+pub fn with_drawing_lengths(a: &crate::scene::Arm, joints: [JointRange; 4]) -> ArmModel {
     ArmModel {
         l1_mm: a.l1_mm,
         l2_mm: a.l2_mm,
@@ -34,7 +39,7 @@ pub fn arm_model(scene: &Scene) -> ArmModel {
         l4_mm: a.l4_mm,
         gripper_length_mm: a.gripper_length_mm,
         plane_height_mm: a.plane_height_mm,
-        joints: [j(0), j(1), j(2), j(3)],
+        joints,
         gamma_step_deg: 5.0,
     }
 }

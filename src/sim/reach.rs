@@ -36,16 +36,8 @@ pub fn true_arm_model(scene: &Scene) -> ArmModel {
             mid_deg: s.true_map.angle_deg(0.0),
         }
     };
-    ArmModel {
-        l1_mm: a.l1_mm,
-        l2_mm: a.l2_mm,
-        l3_mm: a.l3_mm,
-        l4_mm: a.l4_mm,
-        gripper_length_mm: a.gripper_length_mm,
-        plane_height_mm: a.plane_height_mm,
-        joints: [range(0), range(1), range(2), range(3)],
-        gamma_step_deg: 5.0,
-    }
+    // The scene's lengths are the true ones; the drawing agrees with them.
+    crate::robot::nominal::with_drawing_lengths(a, [range(0), range(1), range(2), range(3)])
 }
 
 /// A board-frame point (mm) in the robot frame of the scene's true base pose.
