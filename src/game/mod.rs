@@ -15,12 +15,12 @@ use serde::Serialize;
 use shakmaty::{CastlingMode, Chess, Color, Move, Position, Role};
 
 mod safety;
+pub mod table;
 
 use crate::engine::{Engine, EngineSpec, Limits};
 use crate::render::Camera;
 use crate::rig::{self, RobotArm};
 use crate::scene::Scene;
-use crate::sim::driver::SimDriver;
 use crate::sim::World;
 use crate::vision::board::Occupancy;
 use crate::vision::position::{self, Debounce, Inference};
@@ -239,8 +239,7 @@ pub(crate) struct Loop {
     timing: WallBreakdown,
     /// A small copy of the last verified frame of every ply.
     thumbnails: Vec<image::RgbImage>,
-    world: World,
-    camera: Camera,
+    table: Box<dyn table::Table>,
     vision: Vision,
     debounce: Debounce,
     frame: image::RgbImage,
@@ -253,12 +252,10 @@ impl Loop {
     /// Takes frames until `debounce` accepts an unoccluded reading.
     fn stable_reading(&mut self) -> Result<Occupancy, String> {
         self.debounce.reset();
-        let t0 = self.world.clock.now_s();
+        let t0 = self.table.now_s();
         loop {
             let t = Instant::now();
-            self.camera
-                .capture_into(&self.world, &mut self.frame)
-                .map_err(|e| e.to_string())?;
+            self.table.capture(&mut self.frame)?;
             self.timing.render_s += t.elapsed().as_secs_f64();
             if self.save_frames {
                 let p = self
@@ -276,20 +273,46 @@ impl Loop {
             if let Some(o) = self.debounce.feed(reading) {
                 return Ok(o);
             }
-            if self.world.clock.now_s() - t0 > READ_TIMEOUT_S {
+            if self.table.now_s() - t0 > READ_TIMEOUT_S {
                 return Err("no stable reading of the board".into());
             }
-            self.world.run_for(READ_INTERVAL_S);
+            self.table.wait(READ_INTERVAL_S);
         }
     }
 }
 
-/// Plays one game and writes `game.pgn` (after every ply) and `report.json`.
+/// Plays one game in the twin: calibrates vision and the robot there, builds
+/// the twin's table and plays on it (see [`play_on`]).
 ///
 /// # Errors
 /// Set-up failures (no graphics adapter, engines that cannot start, an unwritable out dir).
 pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
-    let t_wall = Instant::now();
+    let scene = &cfg.scene;
+    let t_cal = Instant::now();
+    let vision_cal = rig::calibrate_vision(scene, cfg.seed)?;
+    let robot_cal = rig::calibrate_robot(scene, cfg.seed)?;
+    let calibration_s = t_cal.elapsed().as_secs_f64();
+    let twin = table::TwinTable::new(
+        World::new(scene, &initial_board(cfg), cfg.seed),
+        Camera::new(scene, cfg.seed).map_err(rig::RigError::from)?,
+    );
+    play_on(cfg, Box::new(twin), vision_cal, robot_cal, calibration_s)
+}
+
+/// Plays one game on any table (the twin, or a real camera, controller port
+/// and person) with the given calibrations, and writes `game.pgn` (after
+/// every ply), `report.json` and the contact sheet.
+///
+/// # Errors
+/// Set-up failures (engines that cannot start, an unwritable out dir).
+pub fn play_on(
+    cfg: &GameConfig,
+    table: Box<dyn table::Table>,
+    vision_cal: crate::vision::calibration::VisionCalibration,
+    robot_cal: crate::robot::calibration::RobotCalibration,
+    calibration_s: f64,
+) -> Result<Report, GameError> {
+    let t_wall = Instant::now() - std::time::Duration::from_secs_f64(calibration_s);
     let io = |p: &std::path::Path| {
         let path = p.display().to_string();
         move |source| GameError::Io { path, source }
@@ -300,24 +323,20 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
         std::fs::create_dir_all(&f).map_err(io(&f))?;
     }
     let scene = &cfg.scene;
-    let t_cal = Instant::now();
-    let vision_cal = rig::calibrate_vision(scene, cfg.seed)?;
-    let robot_cal = rig::calibrate_robot(scene, cfg.seed)?;
-    let calibration_s = t_cal.elapsed().as_secs_f64();
     let debounce = Debounce::new(vision_cal.debounce_frames);
+    let [frame_w, frame_h] = vision_cal.resolution;
     let mut lp = Loop {
         timing: WallBreakdown::default(),
         thumbnails: Vec::new(),
-        world: World::new(scene, &initial_board(cfg), cfg.seed),
-        camera: Camera::new(scene, cfg.seed).map_err(rig::RigError::from)?,
+        table,
         vision: Vision::new(vision_cal),
         debounce,
-        frame: image::RgbImage::new(scene.camera.resolution[0], scene.camera.resolution[1]),
+        frame: image::RgbImage::new(frame_w, frame_h),
         frames_saved: 0,
         save_frames: cfg.save_frames,
         out: cfg.out.clone(),
     };
-    lp.world.settle(1.0);
+    lp.table.settle();
     let mut arm = RobotArm::new(scene, robot_cal);
     let replaying = cfg.replay.is_some();
     let mut robot_engine: Option<Box<dyn Engine>> = if replaying {
@@ -407,7 +426,7 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
         }
         let ply = moves.len() + 1;
         let t_ply = Instant::now();
-        let sim0 = lp.world.clock.now_s();
+        let sim0 = lp.table.now_s();
         let robot_turn = pos.turn() == cfg.robot_color;
         let record = if robot_turn {
             let chosen = match robot_engine.as_mut() {
@@ -454,10 +473,13 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
             if let Some((intrude_ply, seconds)) = cfg.intrude {
                 if intrude_ply == ply {
                     // Fault injection: a hand reaches over the human's side of the board.
-                    lp.world.hand.push(crate::sim::hand::HandJob::Hover {
-                        at_mm: [75.0, 45.0, 70.0],
-                        seconds,
-                    });
+                    lp.table.inject(
+                        &pos,
+                        table::Injection::Hover {
+                            at_mm: [75.0, 45.0, 70.0],
+                            seconds,
+                        },
+                    );
                 }
             }
             let cal = arm.commands.calibration.clone();
@@ -486,7 +508,7 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
                 termination = "fault".into();
                 break;
             }
-            lp.world.settle(1.0);
+            lp.table.settle();
             let after = {
                 let mut p = pos.clone();
                 p.play_unchecked(reply);
@@ -496,11 +518,9 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
             if let Some((bump_ply, d)) = cfg.bump {
                 // Fault injection: something knocks the piece just placed.
                 if bump_ply == ply {
-                    if let Some(i) =
-                        placed_square(&reply, pos.turn()).and_then(|sq| lp.world.piece_on(sq))
-                    {
-                        lp.world.nudge_piece(i, d);
-                        lp.world.settle(1.0);
+                    if let Some(square) = placed_square(&reply, pos.turn()) {
+                        lp.table.inject(&pos, table::Injection::Bump { square, d });
+                        lp.table.settle();
                     }
                 }
             }
@@ -526,13 +546,15 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
                         let Some(t) = fix else { break };
                         let script = arm.script_for_transfers(&[t]).map_err(|e| e.to_string());
                         let ran = script.and_then(|sc| {
-                            let mut d = SimDriver::new(&mut lp.world);
-                            arm.interpreter.run(&sc, &mut d).map_err(|e| e.to_string())
+                            let mut d = lp.table.driver();
+                            arm.interpreter
+                                .run(&sc, d.as_mut())
+                                .map_err(|e| e.to_string())
                         });
                         if ran.is_err() {
                             break;
                         }
-                        lp.world.settle(1.0);
+                        lp.table.settle();
                     }
                     Ok(o) => {
                         vision_mismatches += 1;
@@ -558,16 +580,8 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
             }
             let target = reply.to();
             let placement = placed_square(&reply, pos.turn())
-                .and_then(|sq| {
-                    lp.world
-                        .piece_on(sq)
-                        .map(|i| lp.world.offset_from_square_mm(i, sq))
-                })
-                .or_else(|| {
-                    lp.world
-                        .piece_on(target)
-                        .map(|i| lp.world.offset_from_square_mm(i, target))
-                });
+                .and_then(|sq| lp.table.placement_error_mm(sq))
+                .or_else(|| lp.table.placement_error_mm(target));
             if let Some(e) = placement {
                 errors.push(e);
             }
@@ -582,7 +596,7 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
                 detected_uci: None,
                 placement_error_mm: placement,
                 retries,
-                sim_seconds: lp.world.clock.now_s() - sim0,
+                sim_seconds: lp.table.now_s() - sim0,
                 wall_ms: t_ply.elapsed().as_millis() as u64,
             }
         } else {
@@ -613,10 +627,9 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
             };
             if cfg.illegal_at == Some(ply) {
                 // Fault injection: the person first makes a move no rule allows.
-                match illegal_attempt(&pos, &mut lp.world) {
-                    Some((piece, home)) => {
-                        lp.world.run_hand(60.0);
-                        lp.world.settle(1.0);
+                match lp.table.inject(&pos, table::Injection::Illegal) {
+                    true => {
+                        lp.table.settle();
                         let verdict = lp
                             .stable_reading()
                             .map(|o| position::infer(&pos, &o, Role::Queen));
@@ -628,15 +641,10 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
                             recovered: redo,
                         });
                         // The person puts the piece back, then plays a proper move.
-                        lp.world.hand.push(crate::sim::hand::HandJob::Transfer {
-                            piece,
-                            to_mm: home,
-                            scatter: true,
-                        });
-                        lp.world.run_hand(60.0);
-                        lp.world.settle(1.0);
+                        lp.table.inject(&pos, table::Injection::UndoIllegal);
+                        lp.table.settle();
                     }
-                    None => faults.push(Fault {
+                    false => faults.push(Fault {
                         ply,
                         kind: "inject".into(),
                         message: "no illegal move to make here".into(),
@@ -644,30 +652,32 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
                     }),
                 }
             }
-            if !lp.world.hand_play(&mv) {
+            // The opponent says "done" when the last piece is let go; from
+            // here on only vision decides.
+            if let Err(message) = lp.table.opponent_plays(&mv) {
                 faults.push(Fault {
                     ply,
                     kind: "hand".into(),
-                    message: format!("the hand cannot play {}", mv.to_uci(CastlingMode::Standard)),
+                    message,
                     recovered: false,
                 });
                 termination = "fault".into();
                 break;
             }
-            // The simulated person says "done" when the last piece is let go
-            // (the opponent interface); from here on only vision decides.
-            lp.world.run_hand(120.0);
             if let Some((linger_ply, seconds)) = cfg.linger {
                 if linger_ply == ply {
                     // Fault injection: the hand comes back over the board and stays.
-                    lp.world.hand.push(crate::sim::hand::HandJob::Hover {
-                        at_mm: [120.0, 120.0, 70.0],
-                        seconds,
-                    });
-                    lp.world.run_for(1.0);
+                    lp.table.inject(
+                        &pos,
+                        table::Injection::Hover {
+                            at_mm: [120.0, 120.0, 70.0],
+                            seconds,
+                        },
+                    );
+                    lp.table.wait(1.0);
                 }
             }
-            lp.world.settle(1.0);
+            lp.table.settle();
             let declared = mv.promotion().unwrap_or(Role::Queen);
             let detected = match lp.stable_reading() {
                 Ok(o) => match position::infer(&pos, &o, declared) {
@@ -712,7 +722,7 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
                 detected_uci: Some(seen.to_uci(CastlingMode::Standard).to_string()),
                 placement_error_mm: None,
                 retries: 0,
-                sim_seconds: lp.world.clock.now_s() - sim0,
+                sim_seconds: lp.table.now_s() - sim0,
                 wall_ms: t_ply.elapsed().as_millis() as u64,
             }
         };
@@ -739,6 +749,7 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
     .to_string();
     write_pgn(&moves, &result).map_err(io(&cfg.out))?;
     progress.finish_and_clear();
+    let truth = lp.table.truth().unwrap_or_default();
     let robot_moves = records.iter().filter(|r| r.by == "robot").count();
     let wall_seconds = t_wall.elapsed().as_secs_f64();
     let mut timing = lp.timing;
@@ -752,7 +763,7 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
         plies: moves.len(),
         final_fen: shakmaty::fen::Fen::from_position(&pos, shakmaty::EnPassantMode::Legal)
             .to_string(),
-        true_final_board: lp.world.true_board().to_string(),
+        true_final_board: truth.board.clone(),
         moves: records,
         robot_moves,
         max_placement_error_mm: errors.iter().cloned().fold(0.0, f64::max),
@@ -761,23 +772,14 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
         } else {
             errors.iter().sum::<f64>() / errors.len() as f64
         },
-        pieces_knocked_over: lp.world.knocked_over(),
+        pieces_knocked_over: truth.knocked_over.len(),
         vision_mismatches,
         unrecovered_faults: faults.iter().filter(|f| !f.recovered).count(),
-        sim_seconds: lp.world.clock.now_s(),
+        sim_seconds: lp.table.now_s(),
         wall_seconds,
         faults,
-        knocked_over: (0..lp.world.pieces.len())
-            .filter(|i| lp.world.location(*i) == crate::sim::Location::KnockedOver)
-            .map(|i| {
-                let (c, tilt) = lp.world.piece_pose_mm(i);
-                format!(
-                    "{:?} {:?} at ({:.0}, {:.0}) mm, tilted {tilt:.0}°",
-                    lp.world.pieces[i].piece.color, lp.world.pieces[i].piece.role, c[0], c[1]
-                )
-            })
-            .collect(),
-        sim_to_wall: lp.world.clock.now_s() / wall_seconds.max(1e-9),
+        knocked_over: truth.knocked_over.clone(),
+        sim_to_wall: lp.table.now_s() / wall_seconds.max(1e-9),
         wall_breakdown: timing,
         scene: cfg.scene_path.clone(),
         seed: cfg.seed,
@@ -823,40 +825,6 @@ fn initial_board(cfg: &GameConfig) -> shakmaty::Board {
         return p.board().clone();
     }
     shakmaty::Board::default()
-}
-
-/// Starts an illegal human move on the twin: one of the side to move's pieces
-/// to an empty square no legal move reaches. Returns the piece and its home (mm).
-fn illegal_attempt(pos: &Chess, world: &mut World) -> Option<(usize, [f64; 2])> {
-    let legal = pos.legal_moves();
-    let board = pos.board();
-    for from in board.by_color(pos.turn()) {
-        for to in shakmaty::Square::ALL {
-            if board.piece_at(to).is_some()
-                || legal.iter().any(|m| m.from() == Some(from) && m.to() == to)
-            {
-                continue;
-            }
-            let piece = world.piece_on(from)?;
-            let home = crate::sim::frames::square_center_mm(
-                &world.scene,
-                u8::from(from.file()),
-                u8::from(from.rank()),
-            );
-            let dest = crate::sim::frames::square_center_mm(
-                &world.scene,
-                u8::from(to.file()),
-                u8::from(to.rank()),
-            );
-            world.hand.push(crate::sim::hand::HandJob::Transfer {
-                piece,
-                to_mm: dest,
-                scatter: true,
-            });
-            return Some((piece, home));
-        }
-    }
-    None
 }
 
 /// How a finished position ended: checkmate or stalemate (`None` otherwise).

@@ -1,7 +1,8 @@
 //! Safety: the arm does not go on while something that is neither board,
 //! piece nor the arm itself is over the board.
 //!
-//! A wrapper driver (cross-cutting, not a flag in each backend): before it
+//! A wrapper driver (cross-cutting, not a flag in each backend) around the
+//! table's controller port: before it
 //! hands the next native command on, it looks with the camera (at most once a
 //! second of sim time) and waits, pausing, while a square the arm is not over
 //! shows *other* pixels. Which squares the arm is over comes from robot
@@ -14,7 +15,6 @@ use nalgebra::{Matrix3, Vector3};
 
 use crate::robot::calibration::RobotCalibration;
 use crate::robot::driver::{DriverError, ServoDriver};
-use crate::sim::driver::SimDriver;
 
 use super::Loop;
 
@@ -50,9 +50,7 @@ impl<'a> GuardedDriver<'a> {
     fn arm_squares(&self) -> [[bool; 8]; 8] {
         let cal = self.calibration;
         let arm = cal.arm_model();
-        let units: Vec<f64> = (0..4)
-            .map(|i| self.lp.world.arm.commanded_units(i))
-            .collect();
+        let units: Vec<f64> = (0..4).map(|i| self.lp.table.commanded_units(i)).collect();
         let j: Vec<f64> = (0..4).map(|i| cal.maps[i].angle_deg(units[i])).collect();
         let [l1, l2, l3] = [arm.l1_mm, arm.l2_mm, arm.effective_length_mm(j[3])];
         let (h1, h2, h3) = (
@@ -92,10 +90,7 @@ impl<'a> GuardedDriver<'a> {
     /// Whether the board is clear of intruders now (takes a frame).
     fn clear(&mut self) -> bool {
         let t = std::time::Instant::now();
-        let captured = self
-            .lp
-            .camera
-            .capture_into(&self.lp.world, &mut self.lp.frame);
+        let captured = self.lp.table.capture(&mut self.lp.frame);
         self.lp.timing.render_s += t.elapsed().as_secs_f64();
         if captured.is_err() {
             return true;
@@ -112,19 +107,19 @@ impl<'a> GuardedDriver<'a> {
     }
 
     fn wait_until_clear(&mut self) -> Result<(), DriverError> {
-        let now = self.lp.world.clock.now_s();
+        let now = self.lp.table.now_s();
         if now - self.last_look_s < LOOK_INTERVAL_S {
             return Ok(());
         }
         self.last_look_s = now;
         let t0 = now;
         while !self.clear() {
-            if self.lp.world.clock.now_s() - t0 > CLEAR_TIMEOUT_S {
+            if self.lp.table.now_s() - t0 > CLEAR_TIMEOUT_S {
                 return Err(DriverError::Timeout {
                     seconds: CLEAR_TIMEOUT_S,
                 });
             }
-            SimDriver::new(&mut self.lp.world).pause(0.25)?;
+            self.lp.table.driver().pause(0.25)?;
             self.paused_s += 0.25;
         }
         Ok(())
@@ -134,12 +129,12 @@ impl<'a> GuardedDriver<'a> {
 impl ServoDriver for GuardedDriver<'_> {
     fn send(&mut self, native: &str) -> Result<(), DriverError> {
         self.wait_until_clear()?;
-        SimDriver::new(&mut self.lp.world).send(native)
+        self.lp.table.driver().send(native)
     }
     fn wait_motion(&mut self) -> Result<(), DriverError> {
-        SimDriver::new(&mut self.lp.world).wait_motion()
+        self.lp.table.driver().wait_motion()
     }
     fn pause(&mut self, seconds: f64) -> Result<(), DriverError> {
-        SimDriver::new(&mut self.lp.world).pause(seconds)
+        self.lp.table.driver().pause(seconds)
     }
 }

@@ -417,3 +417,101 @@ fn a_hand_reaching_in_during_a_robot_move_pauses_the_arm() {
         r["final_fen"].as_str().unwrap().split(' ').next().unwrap()
     );
 }
+
+/// A second table: the twin seen through a wrapper that counts what the loop
+/// asks of it — the loop plays on any `Table`.
+struct CountingTable {
+    inner: marineblue::game::table::TwinTable,
+    captures: std::rc::Rc<std::cell::Cell<usize>>,
+    opponent_moves: std::rc::Rc<std::cell::Cell<usize>>,
+}
+
+impl marineblue::game::table::Table for CountingTable {
+    fn capture(&mut self, out: &mut image::RgbImage) -> Result<(), String> {
+        self.captures.set(self.captures.get() + 1);
+        self.inner.capture(out)
+    }
+    fn wait(&mut self, s: f64) {
+        self.inner.wait(s)
+    }
+    fn settle(&mut self) {
+        self.inner.settle()
+    }
+    fn now_s(&self) -> f64 {
+        self.inner.now_s()
+    }
+    fn driver(&mut self) -> Box<dyn marineblue::robot::driver::ServoDriver + '_> {
+        self.inner.driver()
+    }
+    fn commanded_units(&self, servo: usize) -> f64 {
+        self.inner.commanded_units(servo)
+    }
+    fn opponent_plays(&mut self, mv: &shakmaty::Move) -> Result<(), String> {
+        self.opponent_moves.set(self.opponent_moves.get() + 1);
+        self.inner.opponent_plays(mv)
+    }
+    fn inject(&mut self, p: &shakmaty::Chess, i: marineblue::game::table::Injection) -> bool {
+        self.inner.inject(p, i)
+    }
+    fn placement_error_mm(&self, sq: shakmaty::Square) -> Option<f64> {
+        self.inner.placement_error_mm(sq)
+    }
+    fn truth(&self) -> Option<marineblue::game::table::Truth> {
+        None // as a hardware table: no ground truth
+    }
+}
+
+#[test]
+fn the_loop_plays_on_any_table() {
+    let scene = default_scene();
+    let Ok(camera) = marineblue::render::Camera::new(&scene, 1) else {
+        assert!(
+            std::env::var("CI").as_deref() != Ok("true"),
+            "CI needs a graphics adapter"
+        );
+        eprintln!("\n*** SKIPPING: no graphics adapter ***\n");
+        return;
+    };
+    let vision = marineblue::rig::calibrate_vision(&scene, 1).unwrap();
+    let robot = marineblue::rig::calibrate_robot(&scene, 1).unwrap();
+    let captures = std::rc::Rc::new(std::cell::Cell::new(0));
+    let opponent_moves = std::rc::Rc::new(std::cell::Cell::new(0));
+    let table = CountingTable {
+        inner: marineblue::game::table::TwinTable::new(
+            marineblue::sim::World::new(&scene, &shakmaty::Board::default(), 1),
+            camera,
+        ),
+        captures: captures.clone(),
+        opponent_moves: opponent_moves.clone(),
+    };
+    let cfg = marineblue::game::GameConfig {
+        scene: scene.clone(),
+        scene_path: "scenes/marineblue.toml".into(),
+        seed: 1,
+        robot_color: shakmaty::Color::Black,
+        robot_engine: "builtin:depth=2".parse().unwrap(),
+        human: "engine:builtin:depth=1".parse().unwrap(),
+        max_plies: 4,
+        out: std::env::temp_dir().join(format!("marineblue-it-{}-table", std::process::id())),
+        save_frames: false,
+        replay: None,
+        resume: None,
+        bump: None,
+        illegal_at: None,
+        linger: None,
+        intrude: None,
+    };
+    let r = marineblue::game::play_on(&cfg, Box::new(table), vision, robot, 0.0).unwrap();
+    assert_eq!(r.plies, 4);
+    assert_eq!(r.unrecovered_faults, 0);
+    assert_eq!(opponent_moves.get(), 2);
+    assert!(
+        captures.get() >= 8,
+        "vision read every ply through the table ({} frames)",
+        captures.get()
+    );
+    assert!(
+        r.true_final_board.is_empty(),
+        "no ground truth on a table without it"
+    );
+}
