@@ -31,6 +31,9 @@ use crate::vision::Vision;
 pub enum HumanSpec {
     Engine(EngineSpec),
     Random,
+    /// The moves of a PGN game, played while they are legal in the game at
+    /// hand (then the built-in engine at depth 2 takes over, noted as a fault).
+    Pgn(Vec<Move>),
 }
 
 impl std::str::FromStr for HumanSpec {
@@ -42,9 +45,25 @@ impl std::str::FromStr for HumanSpec {
             e.parse()
                 .map(HumanSpec::Engine)
                 .map_err(|e: crate::engine::EngineError| e.to_string())
+        } else if let Some(spec) = s.strip_prefix("pgn:") {
+            let (file, n) = match spec.rsplit_once('#') {
+                Some((f, n)) => (
+                    f,
+                    n.parse::<usize>()
+                        .map_err(|_| format!("human {s:?}: #{n} is not a game number"))?,
+                ),
+                None => (spec, 1),
+            };
+            let text = std::fs::read_to_string(file)
+                .map_err(|e| format!("human {s:?}: cannot read {file}: {e}"))?;
+            let games = crate::pgn::parse(&text).map_err(|e| format!("{file}: {e}"))?;
+            let g = games
+                .get(n.wrapping_sub(1))
+                .ok_or_else(|| format!("{file}: no game {n} (it has {})", games.len()))?;
+            Ok(HumanSpec::Pgn(g.moves.clone()))
         } else {
             Err(format!(
-                "human {s:?}: expected engine:SPEC or random (pgn:FILE is not built yet)"
+                "human {s:?}: expected engine:SPEC, random or pgn:FILE[#N]"
             ))
         }
     }
@@ -351,7 +370,13 @@ pub fn play_on(
         (_, true) => None,
         (HumanSpec::Engine(s), false) => Some(s.open()?),
         (HumanSpec::Random, false) => None,
+        (HumanSpec::Pgn(_), false) => None,
     };
+    let human_pgn: Option<&Vec<Move>> = match &cfg.human {
+        HumanSpec::Pgn(m) => Some(m),
+        _ => None,
+    };
+    let mut pgn_fallback: Option<Box<dyn Engine>> = None;
     let mut rng = rand_pcg::Pcg64::seed_from_u64(cfg.seed ^ 0x0048_554d_414e);
     let start = cfg
         .replay
@@ -620,10 +645,35 @@ pub fn play_on(
                         break;
                     }
                 },
-                None => {
-                    let legal = pos.legal_moves();
-                    legal[rng.random_range(0..legal.len())]
-                }
+                None => match human_pgn {
+                    Some(pgn) => match pgn.get(moves.len()).filter(|m| pos.is_legal(**m)) {
+                        Some(m) => *m,
+                        None => {
+                            if pgn_fallback.is_none() {
+                                faults.push(Fault { ply, kind: "human".into(), message: "the PGN's move does not fit this game (or it ended): the built-in engine plays the human from here".into(), recovered: true });
+                                pgn_fallback =
+                                    Some(Box::new(crate::engine::builtin::Builtin::new(Limits {
+                                        depth: Some(2),
+                                        ..Limits::default()
+                                    })));
+                            }
+                            match pgn_fallback
+                                .as_mut()
+                                .map(|e| e.best_move(&start, &moves, &Limits::default()))
+                            {
+                                Some(Ok(r)) => r.mv,
+                                _ => {
+                                    termination = "fault".into();
+                                    break;
+                                }
+                            }
+                        }
+                    },
+                    None => {
+                        let legal = pos.legal_moves();
+                        legal[rng.random_range(0..legal.len())]
+                    }
+                },
             };
             if cfg.illegal_at == Some(ply) {
                 // Fault injection: the person first makes a move no rule allows.

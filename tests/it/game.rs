@@ -515,3 +515,33 @@ fn the_loop_plays_on_any_table() {
         "no ground truth on a table without it"
     );
 }
+
+#[test]
+fn a_pgn_human_plays_its_moves_while_they_fit() {
+    let out = std::env::temp_dir().join(format!("marineblue-it-{}-pgnhuman", std::process::id()));
+    let spec = format!("pgn:{}#3", repo_path("tests/data/regression.pgn").display());
+    let Some(r) = play_json(&[
+        "play",
+        "--max-plies",
+        "6",
+        "--human",
+        &spec,
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]) else {
+        return;
+    };
+    let games = marineblue::pgn::parse(
+        &std::fs::read_to_string(repo_path("tests/data/regression.pgn")).unwrap(),
+    )
+    .unwrap();
+    let first =
+        shakmaty::san::San::from_move(&shakmaty::Chess::default(), games[2].moves[0]).to_string();
+    assert_eq!(
+        r["moves"][0]["san"],
+        first.as_str(),
+        "the human opened as in the PGN"
+    );
+    assert_eq!(r["unrecovered_faults"], 0);
+}
