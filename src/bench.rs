@@ -435,23 +435,7 @@ fn engine_speed() -> f64 {
 /// The default game, with its records in a temporary folder.
 fn default_game(scene: &Scene) -> Option<crate::game::Report> {
     let out = std::env::temp_dir().join(format!("marineblue-bench-game-{}", std::process::id()));
-    let cfg = crate::game::GameConfig {
-        scene: scene.clone(),
-        scene_path: crate::scene::DEFAULT_SCENE_PATH.into(),
-        seed: scene.seed,
-        robot_color: shakmaty::Color::Black,
-        robot_engine: "builtin".parse().ok()?,
-        human: "engine:builtin:depth=2".parse().ok()?,
-        max_plies: 200,
-        out: out.clone(),
-        save_frames: false,
-        replay: None,
-        resume: None,
-        bump: None,
-        illegal_at: None,
-        linger: None,
-        intrude: None,
-    };
+    let cfg = crate::game::GameConfig::new(scene.clone(), out.clone());
     let r = crate::game::play(&cfg).ok();
     let _ = std::fs::remove_dir_all(out);
     r

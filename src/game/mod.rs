@@ -96,6 +96,33 @@ pub struct GameConfig {
     pub intrude: Option<(usize, f64)>,
 }
 
+impl GameConfig {
+    /// The defaults of `marineblue play` for a scene (robot Black, built-in
+    /// engines, the human at depth 2, 200 plies), writing to `out`.
+    pub fn new(scene: Scene, out: PathBuf) -> GameConfig {
+        GameConfig {
+            seed: scene.seed,
+            scene,
+            scene_path: crate::scene::DEFAULT_SCENE_PATH.into(),
+            robot_color: Color::Black,
+            robot_engine: EngineSpec::Builtin(Limits::default()),
+            human: HumanSpec::Engine(EngineSpec::Builtin(Limits {
+                depth: Some(2),
+                ..Limits::default()
+            })),
+            max_plies: 200,
+            out,
+            save_frames: false,
+            replay: None,
+            resume: None,
+            bump: None,
+            illegal_at: None,
+            linger: None,
+            intrude: None,
+        }
+    }
+}
+
 /// One ply in the report.
 #[derive(Debug, Clone, Serialize)]
 pub struct PlyRecord {

@@ -7,33 +7,18 @@ use crate::support::*;
 #[test]
 fn a_short_game_plays_with_camera_feedback_and_writes_its_records() {
     let out = std::env::temp_dir().join(format!("marineblue-it-{}-game", std::process::id()));
-    let run = Command::new(env!("CARGO_BIN_EXE_marineblue"))
-        .args([
-            "play",
-            "--max-plies",
-            "24",
-            "--seed",
-            "3",
-            "--out",
-            out.to_str().unwrap(),
-            "--json",
-        ])
-        .current_dir(repo_path(""))
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&run.stderr);
-    if !run.status.success()
-        && stderr.contains("no graphics adapter")
-        && std::env::var("CI").as_deref() != Ok("true")
-    {
-        eprintln!("\n*** SKIPPING game test: {stderr} ***\n");
+    let Some(_) = play_json(&[
+        "play",
+        "--max-plies",
+        "24",
+        "--seed",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]) else {
         return;
-    }
-    assert!(
-        run.status.success(),
-        "{stderr}\n{}",
-        String::from_utf8_lossy(&run.stdout)
-    );
+    };
     let report: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
     for field in [
@@ -125,21 +110,10 @@ fn every_regression_game_replays_in_the_twin() {
                                 i + 1
                             ));
                             let cfg = marineblue::game::GameConfig {
-                                scene: scene.clone(),
-                                scene_path: "scenes/marineblue.toml".into(),
-                                seed: 1,
-                                robot_color: shakmaty::Color::Black,
-                                robot_engine: "builtin".parse().unwrap(),
-                                human: "random".parse().unwrap(),
+                                human: marineblue::game::HumanSpec::Random,
                                 max_plies: usize::MAX,
-                                out,
-                                save_frames: false,
                                 replay: Some((g.start.clone(), g.moves.clone(), g.result.clone())),
-                                resume: None,
-                                bump: None,
-                                illegal_at: None,
-                                linger: None,
-                                intrude: None,
+                                ..marineblue::game::GameConfig::new(scene.clone(), out)
                             };
                             let report = marineblue::game::play(&cfg).unwrap();
                             (
@@ -485,21 +459,13 @@ fn the_loop_plays_on_any_table() {
         opponent_moves: opponent_moves.clone(),
     };
     let cfg = marineblue::game::GameConfig {
-        scene: scene.clone(),
-        scene_path: "scenes/marineblue.toml".into(),
-        seed: 1,
-        robot_color: shakmaty::Color::Black,
         robot_engine: "builtin:depth=2".parse().unwrap(),
         human: "engine:builtin:depth=1".parse().unwrap(),
         max_plies: 4,
-        out: std::env::temp_dir().join(format!("marineblue-it-{}-table", std::process::id())),
-        save_frames: false,
-        replay: None,
-        resume: None,
-        bump: None,
-        illegal_at: None,
-        linger: None,
-        intrude: None,
+        ..marineblue::game::GameConfig::new(
+            scene.clone(),
+            std::env::temp_dir().join(format!("marineblue-it-{}-table", std::process::id())),
+        )
     };
     let r = marineblue::game::play_on(&cfg, Box::new(table), vision, robot, 0.0).unwrap();
     assert_eq!(r.plies, 4);
