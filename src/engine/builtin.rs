@@ -417,11 +417,7 @@ impl Engine for Builtin {
         limits: &Limits,
     ) -> Result<EngineMove, EngineError> {
         let t0 = Instant::now();
-        let limits = if limits.is_empty() {
-            self.default_limits
-        } else {
-            *limits
-        };
+        let limits = limits.or(&self.default_limits);
         let mut pos = start.clone();
         self.path.clear();
         for m in moves {

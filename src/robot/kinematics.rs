@@ -256,11 +256,13 @@ impl ArmModel {
         let n = (360.0 / step).ceil() as usize;
         let mut best: Option<Solution> = None;
         let mut least_excess: Option<(f64, u8)> = None;
-        let gammas: Vec<f64> = match keep {
-            Some((g, _)) => vec![g],
-            None => (0..n).map(|k| -180.0 + k as f64 * step).collect(),
-        };
-        for g in gammas {
+        // One kept approach angle, or the sweep: no allocation on this hot path.
+        let count = if keep.is_some() { 1 } else { n };
+        for k in 0..count {
+            let g = match keep {
+                Some((g, _)) => g,
+                None => -180.0 + k as f64 * step,
+            };
             let gr = g.to_radians();
             let wx = xy_mm[0] - l * gr.cos();
             let wy = xy_mm[1] - l * gr.sin();
