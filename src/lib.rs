@@ -16,6 +16,7 @@
 pub mod bench;
 pub mod engine;
 pub mod game;
+pub mod gui;
 pub mod pgn;
 pub mod render;
 pub mod rig;

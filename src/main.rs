@@ -195,6 +195,25 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// The GUI: a local web page to watch the twin, play, and calibrate vision and the robot.
+    Gui {
+        #[arg(long, default_value = marineblue::scene::DEFAULT_SCENE_PATH)]
+        scene: PathBuf,
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Address to serve on (localhost unless told otherwise; port 0 picks a free one).
+        #[arg(long, default_value = "127.0.0.1:8080")]
+        addr: std::net::SocketAddr,
+        /// Where GUI games write game.pgn and report.json.
+        #[arg(long, default_value = "out/gui")]
+        out: PathBuf,
+        /// Start with this vision calibration (else calibrate in the twin).
+        #[arg(long)]
+        vision: Option<PathBuf>,
+        /// Start with this robot calibration (else calibrate in the twin).
+        #[arg(long)]
+        robot: Option<PathBuf>,
+    },
     /// Benchmark figures.
     Bench {
         #[arg(long, default_value = marineblue::scene::DEFAULT_SCENE_PATH)]
@@ -527,6 +546,30 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     r.illegal_or_failed_moves
                 );
             }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Gui {
+            scene,
+            seed,
+            addr,
+            out,
+            vision,
+            robot,
+        } => {
+            let sc = load_scene(&scene)?;
+            let cfg = marineblue::gui::workbench::WorkbenchConfig {
+                seed: seed.unwrap_or(sc.seed),
+                scene: sc,
+                scene_path: scene.display().to_string(),
+                out,
+                vision: vision
+                    .map(|p| marineblue::vision::calibration::VisionCalibration::load(&p))
+                    .transpose()?,
+                robot: robot
+                    .map(|p| marineblue::robot::calibration::RobotCalibration::load(&p))
+                    .transpose()?,
+            };
+            marineblue::gui::run(addr, cfg)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Uci => {

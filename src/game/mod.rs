@@ -281,6 +281,9 @@ const READ_INTERVAL_S: f64 = 0.2;
 /// Longest the loop waits for a stable, unoccluded reading, seconds of sim time.
 const READ_TIMEOUT_S: f64 = 20.0;
 
+/// Sees every frame a game takes.
+pub type FrameObserver = Box<dyn FnMut(&image::RgbImage) + Send>;
+
 pub(crate) struct Loop {
     timing: WallBreakdown,
     /// A small copy of the last verified frame of every ply.
@@ -292,17 +295,30 @@ pub(crate) struct Loop {
     frames_saved: usize,
     save_frames: bool,
     out: PathBuf,
+    /// Sees every frame taken (the GUI's live view).
+    observer: Option<FrameObserver>,
 }
 
 impl Loop {
+    /// Takes a frame into `self.frame` (timed, shown to the observer).
+    fn capture(&mut self) -> Result<(), String> {
+        let t = Instant::now();
+        let captured = self.table.capture(&mut self.frame);
+        self.timing.render_s += t.elapsed().as_secs_f64();
+        if captured.is_ok() {
+            if let Some(see) = self.observer.as_mut() {
+                see(&self.frame);
+            }
+        }
+        captured
+    }
+
     /// Takes frames until `debounce` accepts an unoccluded reading.
     fn stable_reading(&mut self) -> Result<Occupancy, String> {
         self.debounce.reset();
         let t0 = self.table.now_s();
         loop {
-            let t = Instant::now();
-            self.table.capture(&mut self.frame)?;
-            self.timing.render_s += t.elapsed().as_secs_f64();
+            self.capture()?;
             if self.save_frames {
                 let p = self
                     .out
@@ -338,11 +354,25 @@ pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
     let vision_cal = rig::calibrate_vision(scene, cfg.seed)?;
     let robot_cal = rig::calibrate_robot(scene, cfg.seed)?;
     let calibration_s = t_cal.elapsed().as_secs_f64();
-    let twin = table::TwinTable::new(
-        World::new(scene, &initial_board(cfg), cfg.seed),
-        Camera::new(scene, cfg.seed).map_err(rig::RigError::from)?,
-    );
-    play_on(cfg, Box::new(twin), vision_cal, robot_cal, calibration_s)
+    play_on(
+        cfg,
+        Box::new(twin_table(cfg)?),
+        vision_cal,
+        robot_cal,
+        calibration_s,
+    )
+}
+
+/// The twin's table for a game: the world set up as the game starts (the
+/// standard start, a replay's start or a resumed game's position) and its camera.
+///
+/// # Errors
+/// No graphics adapter.
+pub fn twin_table(cfg: &GameConfig) -> Result<table::TwinTable, GameError> {
+    Ok(table::TwinTable::new(
+        World::new(&cfg.scene, &initial_board(cfg), cfg.seed),
+        Camera::new(&cfg.scene, cfg.seed).map_err(rig::RigError::from)?,
+    ))
 }
 
 /// Plays one game on any table (the twin, or a real camera, controller port
@@ -358,106 +388,9 @@ pub fn play_on(
     robot_cal: crate::robot::calibration::RobotCalibration,
     calibration_s: f64,
 ) -> Result<Report, GameError> {
-    let t_wall = Instant::now() - std::time::Duration::from_secs_f64(calibration_s);
-    let io = |p: &std::path::Path| {
-        let path = p.display().to_string();
-        move |source| GameError::Io { path, source }
-    };
-    std::fs::create_dir_all(&cfg.out).map_err(io(&cfg.out))?;
-    if cfg.save_frames {
-        let f = cfg.out.join("frames");
-        std::fs::create_dir_all(&f).map_err(io(&f))?;
-    }
-    let scene = &cfg.scene;
-    let debounce = Debounce::new(vision_cal.debounce_frames);
-    let [frame_w, frame_h] = vision_cal.resolution;
-    let mut lp = Loop {
-        timing: WallBreakdown::default(),
-        thumbnails: Vec::new(),
-        table,
-        vision: Vision::new(vision_cal),
-        debounce,
-        frame: image::RgbImage::new(frame_w, frame_h),
-        frames_saved: 0,
-        save_frames: cfg.save_frames,
-        out: cfg.out.clone(),
-    };
-    lp.table.settle();
-    let mut arm = RobotArm::new(scene, robot_cal);
-    let replaying = cfg.replay.is_some();
-    let mut robot_engine: Option<Box<dyn Engine>> = if replaying {
-        None
-    } else {
-        Some(cfg.robot_engine.open()?)
-    };
-    if let Some(e) = robot_engine.as_mut() {
-        e.new_game()?;
-    }
-    let mut human_engine: Option<Box<dyn Engine>> = match (&cfg.human, replaying) {
-        (_, true) => None,
-        (HumanSpec::Engine(s), false) => Some(s.open()?),
-        (HumanSpec::Random, false) => None,
-        (HumanSpec::Pgn(_), false) => None,
-    };
-    let human_pgn: Option<&Vec<Move>> = match &cfg.human {
-        HumanSpec::Pgn(m) => Some(m),
-        _ => None,
-    };
-    let mut pgn_fallback: Option<Box<dyn Engine>> = None;
-    let mut rng = rand_pcg::Pcg64::seed_from_u64(cfg.seed ^ 0x0048_554d_414e);
-    let start = cfg
-        .replay
-        .as_ref()
-        .map_or_else(Chess::default, |(s, _, _)| s.clone());
-    let script: Vec<Move> = cfg
-        .replay
-        .as_ref()
-        .map_or_else(Vec::new, |(_, m, _)| m.clone());
-    let mut pos = start.clone();
-    let mut moves: Vec<Move> = Vec::new();
-    if let Some((_, played)) = &cfg.resume {
-        // The board already shows these moves: book them and go on from there.
-        for m in played {
-            arm.note_other_move(pos.board(), m);
-            pos.play_unchecked(*m);
-            moves.push(*m);
-        }
-    }
-    let mut records = Vec::new();
-    let mut faults: Vec<Fault> = Vec::new();
-    let mut errors = Vec::new();
-    let mut vision_mismatches = 0;
-    let mut termination = String::from("max-plies");
-    let robot_name = robot_engine
-        .as_ref()
-        .map_or_else(|| "robot (replaying)".to_string(), |e| e.name());
-    let human_name = match (&human_engine, replaying) {
-        (_, true) => "human (replaying)".to_string(),
-        (Some(e), _) => e.name(),
-        (None, _) => "random mover".into(),
-    };
-    let (white, black) = if cfg.robot_color == Color::White {
-        (robot_name, human_name)
-    } else {
-        (human_name, robot_name)
-    };
-    let write_pgn = |moves: &[Move], result: &str| {
-        let tags = vec![
-            ("Event".to_string(), "MarineBlue twin game".to_string()),
-            ("Site".to_string(), "marineblue twin".to_string()),
-            ("Date".to_string(), "????.??.??".to_string()),
-            ("White".to_string(), white.clone()),
-            ("Black".to_string(), black.clone()),
-            ("Result".to_string(), result.to_string()),
-            ("Scene".to_string(), cfg.scene_path.clone()),
-            ("Seed".to_string(), cfg.seed.to_string()),
-        ];
-        let text = crate::pgn::write(&tags, &start, moves, result);
-        std::fs::write(cfg.out.join("game.pgn"), text)
-    };
-    write_pgn(&moves, "*").map_err(io(&cfg.out))?;
-    let planned = if replaying {
-        script.len()
+    let mut game = Game::new(cfg.clone(), table, vision_cal, robot_cal, calibration_s)?;
+    let planned = if game.replaying() {
+        cfg.replay.as_ref().map_or(0, |(_, m, _)| m.len())
     } else {
         cfg.max_plies.min(400)
     };
@@ -466,416 +399,702 @@ pub fn play_on(
         indicatif::ProgressStyle::with_template("{spinner} ply {pos}/{len} {wide_bar} {msg}")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    progress.set_position(moves.len() as u64);
-    while moves.len() < cfg.max_plies {
-        if replaying && moves.len() >= script.len() {
-            termination = ending(&pos).unwrap_or("end-of-pgn").into();
-            break;
+    progress.set_position(game.moves().len() as u64);
+    while game.step()?.is_some() {
+        progress.set_position(game.moves().len() as u64);
+    }
+    progress.finish_and_clear();
+    game.finish()
+}
+
+/// A game in progress on a table, one ply at a time: [`Game::step`] plays
+/// the next ply (the robot's, or the human's seen by vision), [`Game::finish`]
+/// writes the report. `play_on` steps it to the end; the GUI steps it when
+/// told to.
+pub struct Game {
+    cfg: GameConfig,
+    lp: Loop,
+    arm: RobotArm,
+    robot_engine: Option<Box<dyn Engine>>,
+    human_engine: Option<Box<dyn Engine>>,
+    /// Plays the human once a PGN's moves stop fitting the game.
+    pgn_fallback: Option<Box<dyn Engine>>,
+    rng: rand_pcg::Pcg64,
+    start: Chess,
+    /// Both sides' moves when replaying.
+    script: Vec<Move>,
+    pos: Chess,
+    moves: Vec<Move>,
+    records: Vec<PlyRecord>,
+    faults: Vec<Fault>,
+    placement_errors: Vec<f64>,
+    vision_mismatches: usize,
+    /// Set when the game has ended (`checkmate`, `fault`, `max-plies`, ...).
+    termination: Option<String>,
+    white: String,
+    black: String,
+    t_wall: Instant,
+    calibration_s: f64,
+}
+
+impl Game {
+    /// Sets a game up on `table`: opens the engines, books a resumed game's
+    /// moves, writes the empty `game.pgn`.
+    ///
+    /// # Errors
+    /// Engines that cannot start, an unwritable out dir.
+    pub fn new(
+        cfg: GameConfig,
+        table: Box<dyn table::Table>,
+        vision_cal: crate::vision::calibration::VisionCalibration,
+        robot_cal: crate::robot::calibration::RobotCalibration,
+        calibration_s: f64,
+    ) -> Result<Game, GameError> {
+        let t_wall = Instant::now() - std::time::Duration::from_secs_f64(calibration_s);
+        std::fs::create_dir_all(&cfg.out).map_err(io_error(&cfg.out))?;
+        if cfg.save_frames {
+            let f = cfg.out.join("frames");
+            std::fs::create_dir_all(&f).map_err(io_error(&f))?;
         }
-        if pos.is_game_over() {
-            termination = ending(&pos).unwrap_or("draw").into();
-            break;
+        let debounce = Debounce::new(vision_cal.debounce_frames);
+        let [frame_w, frame_h] = vision_cal.resolution;
+        let mut lp = Loop {
+            timing: WallBreakdown::default(),
+            thumbnails: Vec::new(),
+            table,
+            vision: Vision::new(vision_cal),
+            debounce,
+            frame: image::RgbImage::new(frame_w, frame_h),
+            frames_saved: 0,
+            save_frames: cfg.save_frames,
+            out: cfg.out.clone(),
+            observer: None,
+        };
+        lp.table.settle();
+        let mut arm = RobotArm::new(&cfg.scene, robot_cal);
+        let replaying = cfg.replay.is_some();
+        let mut robot_engine: Option<Box<dyn Engine>> = if replaying {
+            None
+        } else {
+            Some(cfg.robot_engine.open()?)
+        };
+        if let Some(e) = robot_engine.as_mut() {
+            e.new_game()?;
         }
-        let ply = moves.len() + 1;
+        let human_engine: Option<Box<dyn Engine>> = match (&cfg.human, replaying) {
+            (HumanSpec::Engine(s), false) => Some(s.open()?),
+            _ => None,
+        };
+        let rng = rand_pcg::Pcg64::seed_from_u64(cfg.seed ^ 0x0048_554d_414e);
+        let (start, script) = match &cfg.replay {
+            Some((s, m, _)) => (s.clone(), m.clone()),
+            None => (Chess::default(), Vec::new()),
+        };
+        let mut pos = start.clone();
+        let mut moves: Vec<Move> = Vec::new();
+        if let Some((_, played)) = &cfg.resume {
+            // The board already shows these moves: book them and go on from there.
+            for m in played {
+                arm.note_other_move(pos.board(), m);
+                pos.play_unchecked(*m);
+                moves.push(*m);
+            }
+        }
+        let robot_name = robot_engine
+            .as_ref()
+            .map_or_else(|| "robot (replaying)".to_string(), |e| e.name());
+        let human_name = match (&human_engine, replaying, &cfg.human) {
+            (_, true, _) => "human (replaying)".to_string(),
+            (Some(e), _, _) => e.name(),
+            (None, _, HumanSpec::Pgn(_)) => "human (from a PGN)".into(),
+            (None, _, _) => "random mover".into(),
+        };
+        let (white, black) = if cfg.robot_color == Color::White {
+            (robot_name, human_name)
+        } else {
+            (human_name, robot_name)
+        };
+        let game = Game {
+            cfg,
+            lp,
+            arm,
+            robot_engine,
+            human_engine,
+            pgn_fallback: None,
+            rng,
+            start,
+            script,
+            pos,
+            moves,
+            records: Vec::new(),
+            faults: Vec::new(),
+            placement_errors: Vec::new(),
+            vision_mismatches: 0,
+            termination: None,
+            white,
+            black,
+            t_wall,
+            calibration_s,
+        };
+        game.write_pgn("*")?;
+        Ok(game)
+    }
+
+    fn replaying(&self) -> bool {
+        self.cfg.replay.is_some()
+    }
+
+    /// The position as the system believes it.
+    pub fn position(&self) -> &Chess {
+        &self.pos
+    }
+
+    /// The game's moves so far (a resumed game's included).
+    pub fn moves(&self) -> &[Move] {
+        &self.moves
+    }
+
+    /// The plies this session played.
+    pub fn records(&self) -> &[PlyRecord] {
+        &self.records
+    }
+
+    /// Faults so far, recovered or not.
+    pub fn faults(&self) -> &[Fault] {
+        &self.faults
+    }
+
+    /// Why the game ended, once it has.
+    pub fn termination(&self) -> Option<&str> {
+        self.termination.as_deref()
+    }
+
+    /// White's and Black's names.
+    pub fn players(&self) -> (&str, &str) {
+        (&self.white, &self.black)
+    }
+
+    /// The table the game plays on (between plies: e.g. to jog the arm or take a frame).
+    pub fn table(&mut self) -> &mut dyn table::Table {
+        self.lp.table.as_mut()
+    }
+
+    /// The robot control of this game (its calibration, the last script).
+    pub fn arm(&self) -> &RobotArm {
+        &self.arm
+    }
+
+    /// Vision as the game uses it.
+    pub fn vision(&self) -> &Vision {
+        &self.lp.vision
+    }
+
+    /// Replaces vision's calibration (a GUI recalibrated it between plies).
+    pub fn set_vision_calibration(&mut self, cal: crate::vision::calibration::VisionCalibration) {
+        self.lp.debounce = Debounce::new(cal.debounce_frames);
+        self.lp.vision = Vision::new(cal);
+    }
+
+    /// Replaces robot control's calibration (keeps the graveyard bookkeeping).
+    pub fn set_robot_calibration(&mut self, cal: crate::robot::calibration::RobotCalibration) {
+        self.arm.commands.calibration = cal;
+    }
+
+    /// At the next human ply the person first makes a move no rule allows
+    /// (then puts it back and plays): a rehearsal of "redo your move".
+    /// Returns that ply.
+    pub fn stage_illegal_human_move(&mut self) -> usize {
+        let mut ply = self.moves.len() + 1;
+        let robot_to_move = self.pos.turn() == self.cfg.robot_color;
+        if robot_to_move {
+            ply += 1;
+        }
+        self.cfg.illegal_at = Some(ply);
+        ply
+    }
+
+    /// Called with every frame the game takes (a GUI shows them live).
+    pub fn set_frame_observer(&mut self, observer: FrameObserver) {
+        self.lp.observer = Some(observer);
+    }
+
+    /// Plays the next ply; `None` once the game has ended (see [`Game::termination`]).
+    ///
+    /// # Errors
+    /// `game.pgn` could not be written.
+    pub fn step(&mut self) -> Result<Option<&PlyRecord>, GameError> {
+        if self.termination.is_some() {
+            return Ok(None);
+        }
+        if self.moves.len() >= self.cfg.max_plies {
+            self.termination = Some("max-plies".into());
+            return Ok(None);
+        }
+        if self.replaying() && self.moves.len() >= self.script.len() {
+            self.termination = Some(ending(&self.pos).unwrap_or("end-of-pgn").into());
+            return Ok(None);
+        }
+        if self.pos.is_game_over() {
+            self.termination = Some(ending(&self.pos).unwrap_or("draw").into());
+            return Ok(None);
+        }
+        let ply = self.moves.len() + 1;
         let t_ply = Instant::now();
-        let sim0 = lp.table.now_s();
-        let robot_turn = pos.turn() == cfg.robot_color;
-        let record = if robot_turn {
-            let chosen = match robot_engine.as_mut() {
-                Some(e) => e
-                    .best_move(&start, &moves, &Limits::default())
-                    .map(|r| r.mv),
-                None => Ok(script[moves.len()]),
-            };
-            let reply = match chosen {
-                Ok(m) => m,
-                Err(first) => {
-                    // An engine that crashed, hung or answered nonsense: restart
-                    // it once, then fall back to the built-in engine.
-                    let retry = cfg.robot_engine.open().and_then(|mut e| {
-                        e.new_game()?;
-                        let r = e.best_move(&start, &moves, &Limits::default())?;
-                        Ok((e, r.mv))
-                    });
-                    let (engine, m, how) = match retry {
-                        Ok((e, m)) => (e, m, "restarted it".to_string()),
-                        Err(second) => {
-                            let mut b: Box<dyn Engine> =
-                                Box::new(crate::engine::builtin::Builtin::new(Limits::default()));
-                            match b.best_move(&start, &moves, &Limits::default()) {
-                                Ok(r) => (b, r.mv, format!("the restart failed too ({second}); fell back to the built-in engine")),
-                                Err(e) => {
-                                    faults.push(Fault { ply, kind: "engine".into(), message: format!("{first}; {second}; {e}"), recovered: false });
-                                    termination = "fault".into();
-                                    break;
-                                }
-                            }
-                        }
-                    };
-                    faults.push(Fault {
-                        ply,
-                        kind: "engine".into(),
-                        message: format!("{first}: {how}"),
-                        recovered: true,
-                    });
-                    robot_engine = Some(engine);
-                    m
-                }
-            };
-            if let Some((intrude_ply, seconds)) = cfg.intrude {
-                if intrude_ply == ply {
-                    // Fault injection: a hand reaches over the human's side of the board.
-                    lp.table.inject(
-                        &pos,
-                        table::Injection::Hover {
-                            at_mm: [75.0, 45.0, 70.0],
-                            seconds,
-                        },
-                    );
+        let sim0 = self.lp.table.now_s();
+        let played = if self.pos.turn() == self.cfg.robot_color {
+            self.robot_ply(ply)
+        } else {
+            self.human_ply(ply)
+        };
+        let Some(mut record) = played else {
+            self.termination = Some("fault".into());
+            return Ok(None);
+        };
+        record.sim_seconds = self.lp.table.now_s() - sim0;
+        record.wall_ms = t_ply.elapsed().as_millis() as u64;
+        self.lp
+            .thumbnails
+            .push(image::imageops::thumbnail(&self.lp.frame, THUMB_W, THUMB_H));
+        self.records.push(record);
+        self.write_pgn("*")?;
+        Ok(self.records.last())
+    }
+
+    fn fault(&mut self, ply: usize, kind: &str, message: String, recovered: bool) {
+        self.faults.push(Fault {
+            ply,
+            kind: kind.into(),
+            message,
+            recovered,
+        });
+    }
+
+    /// The robot's ply: choose, play with the arm, verify with the camera and
+    /// correct. `None` on a fault that ends the game.
+    fn robot_ply(&mut self, ply: usize) -> Option<PlyRecord> {
+        let reply = match self.robot_engine.as_mut() {
+            Some(e) => match e.best_move(&self.start, &self.moves, &Limits::default()) {
+                Ok(r) => r.mv,
+                Err(first) => self.engine_failover(ply, first)?,
+            },
+            None => self.script[self.moves.len()],
+        };
+        if let Some((intrude_ply, seconds)) = self.cfg.intrude {
+            if intrude_ply == ply {
+                // Fault injection: a hand reaches over the human's side of the board.
+                self.lp.table.inject(
+                    &self.pos,
+                    table::Injection::Hover {
+                        at_mm: [75.0, 45.0, 70.0],
+                        seconds,
+                    },
+                );
+            }
+        }
+        let cal = self.arm.commands.calibration.clone();
+        let (played, paused_s) = {
+            let mut d = safety::GuardedDriver::new(&mut self.lp, &cal);
+            let r = self.arm.play(self.pos.board(), &reply, &mut d);
+            (r, d.paused_s)
+        };
+        if paused_s > 0.0 {
+            self.fault(
+                ply,
+                "safety",
+                format!("something was over the board: the arm waited {paused_s:.1} s"),
+                true,
+            );
+        }
+        if let Err(e) = played {
+            self.fault(ply, "robot", e.to_string(), false);
+            return None;
+        }
+        self.lp.table.settle();
+        let after = {
+            let mut p = self.pos.clone();
+            p.play_unchecked(reply);
+            p
+        };
+        let expected = Occupancy::from_board(after.board());
+        if let Some((bump_ply, d)) = self.cfg.bump {
+            // Fault injection: something knocks the piece just placed.
+            if bump_ply == ply {
+                if let Some(square) = placed_square(&reply, self.pos.turn()) {
+                    self.lp
+                        .table
+                        .inject(&self.pos, table::Injection::Bump { square, d });
+                    self.lp.table.settle();
                 }
             }
-            let cal = arm.commands.calibration.clone();
-            let (played, paused_s) = {
-                let mut d = safety::GuardedDriver::new(&mut lp, &cal);
-                let r = arm.play(pos.board(), &reply, &mut d);
-                (r, d.paused_s)
-            };
-            if paused_s > 0.0 {
-                faults.push(Fault {
-                    ply,
-                    kind: "safety".into(),
-                    message: format!(
-                        "something was over the board: the arm waited {paused_s:.1} s"
+        }
+        let retries = self.verify(ply, &after, &expected);
+        let placement = placed_square(&reply, self.pos.turn())
+            .and_then(|sq| self.lp.table.placement_error_mm(sq))
+            .or_else(|| self.lp.table.placement_error_mm(reply.to()));
+        if let Some(e) = placement {
+            self.placement_errors.push(e);
+        }
+        let san = shakmaty::san::San::from_move(&self.pos, reply).to_string();
+        self.pos = after;
+        self.moves.push(reply);
+        Some(PlyRecord {
+            ply,
+            by: "robot".into(),
+            uci: reply.to_uci(CastlingMode::Standard).to_string(),
+            san,
+            detected_uci: None,
+            placement_error_mm: placement,
+            retries,
+            sim_seconds: 0.0,
+            wall_ms: 0,
+        })
+    }
+
+    /// An engine that crashed, hung or answered nonsense: restart it once,
+    /// then fall back to the built-in engine. `None` when nothing answers.
+    fn engine_failover(&mut self, ply: usize, first: crate::engine::EngineError) -> Option<Move> {
+        let (start, moves) = (&self.start, &self.moves);
+        let retry = self.cfg.robot_engine.open().and_then(|mut e| {
+            e.new_game()?;
+            let r = e.best_move(start, moves, &Limits::default())?;
+            Ok((e, r.mv))
+        });
+        let (engine, m, how) = match retry {
+            Ok((e, m)) => (e, m, "restarted it".to_string()),
+            Err(second) => {
+                let mut b: Box<dyn Engine> =
+                    Box::new(crate::engine::builtin::Builtin::new(Limits::default()));
+                match b.best_move(start, moves, &Limits::default()) {
+                    Ok(r) => (
+                        b,
+                        r.mv,
+                        format!(
+                            "the restart failed too ({second}); fell back to the built-in engine"
+                        ),
                     ),
-                    recovered: true,
-                });
-            }
-            if let Err(e) = played {
-                faults.push(Fault {
-                    ply,
-                    kind: "robot".into(),
-                    message: e.to_string(),
-                    recovered: false,
-                });
-                termination = "fault".into();
-                break;
-            }
-            lp.table.settle();
-            let after = {
-                let mut p = pos.clone();
-                p.play_unchecked(reply);
-                p
-            };
-            let expected = Occupancy::from_board(after.board());
-            if let Some((bump_ply, d)) = cfg.bump {
-                // Fault injection: something knocks the piece just placed.
-                if bump_ply == ply {
-                    if let Some(square) = placed_square(&reply, pos.turn()) {
-                        lp.table.inject(&pos, table::Injection::Bump { square, d });
-                        lp.table.settle();
+                    Err(e) => {
+                        self.fault(ply, "engine", format!("{first}; {second}; {e}"), false);
+                        return None;
                     }
                 }
             }
-            let mut retries = 0;
-            loop {
-                match lp.stable_reading() {
-                    Ok(o) if o == expected => {
-                        if retries > 0 {
-                            if let Some(f) = faults.last_mut() {
-                                f.recovered = true;
-                            }
+        };
+        self.fault(ply, "engine", format!("{first}: {how}"), true);
+        self.robot_engine = Some(engine);
+        Some(m)
+    }
+
+    /// Checks the robot's move with the camera; re-grasps and re-places a
+    /// misplaced piece up to [`MAX_RETRIES`] times. Returns the retries made.
+    fn verify(&mut self, ply: usize, after: &Chess, expected: &Occupancy) -> u32 {
+        let mut retries = 0;
+        loop {
+            match self.lp.stable_reading() {
+                Ok(o) if o == *expected => {
+                    if retries > 0 {
+                        if let Some(f) = self.faults.last_mut() {
+                            f.recovered = true;
                         }
-                        break;
                     }
-                    Ok(o) if retries < MAX_RETRIES => {
-                        // Re-grasp and re-place: the piece vision sees where none
-                        // should be goes to the square that should hold it.
-                        retries += 1;
-                        let fix = correction(&after, &expected, &o);
-                        if retries == 1 {
-                            faults.push(Fault { ply, kind: "verify".into(), message: format!("the camera sees {} after the robot's move, expected {}; correcting", o.field(), expected.field()), recovered: false });
-                        }
-                        let Some(t) = fix else { break };
-                        let script = arm.script_for_transfers(&[t]).map_err(|e| e.to_string());
-                        let ran = script.and_then(|sc| {
-                            let mut d = lp.table.driver();
-                            arm.interpreter
-                                .run(&sc, d.as_mut())
-                                .map_err(|e| e.to_string())
-                        });
-                        if ran.is_err() {
-                            break;
-                        }
-                        lp.table.settle();
-                    }
-                    Ok(o) => {
-                        vision_mismatches += 1;
-                        if let Some(f) = faults.last_mut() {
-                            f.message = format!(
-                                "after {retries} corrections the camera still sees {}, expected {}",
+                    return retries;
+                }
+                Ok(o) if retries < MAX_RETRIES => {
+                    // Re-grasp and re-place: the piece vision sees where none
+                    // should be goes to the square that should hold it.
+                    retries += 1;
+                    if retries == 1 {
+                        self.fault(
+                            ply,
+                            "verify",
+                            format!(
+                                "the camera sees {} after the robot's move, expected {}; correcting",
                                 o.field(),
                                 expected.field()
-                            );
-                        }
-                        break;
+                            ),
+                            false,
+                        );
                     }
-                    Err(e) => {
-                        faults.push(Fault {
-                            ply,
-                            kind: "vision".into(),
-                            message: e,
-                            recovered: false,
-                        });
-                        break;
-                    }
-                }
-            }
-            let target = reply.to();
-            let placement = placed_square(&reply, pos.turn())
-                .and_then(|sq| lp.table.placement_error_mm(sq))
-                .or_else(|| lp.table.placement_error_mm(target));
-            if let Some(e) = placement {
-                errors.push(e);
-            }
-            let san = shakmaty::san::San::from_move(&pos, reply).to_string();
-            pos = after;
-            moves.push(reply);
-            PlyRecord {
-                ply,
-                by: "robot".into(),
-                uci: reply.to_uci(CastlingMode::Standard).to_string(),
-                san,
-                detected_uci: None,
-                placement_error_mm: placement,
-                retries,
-                sim_seconds: lp.table.now_s() - sim0,
-                wall_ms: t_ply.elapsed().as_millis() as u64,
-            }
-        } else {
-            let t_engine = Instant::now();
-            let human_choice = human_engine
-                .as_mut()
-                .map(|e| e.best_move(&start, &moves, &Limits::default()));
-            lp.timing.engine_s += t_engine.elapsed().as_secs_f64();
-            let mv = match human_choice {
-                _ if replaying => script[moves.len()],
-                Some(choice) => match choice {
-                    Ok(r) => r.mv,
-                    Err(err) => {
-                        faults.push(Fault {
-                            ply,
-                            kind: "human".into(),
-                            message: err.to_string(),
-                            recovered: false,
-                        });
-                        termination = "fault".into();
-                        break;
-                    }
-                },
-                None => match human_pgn {
-                    Some(pgn) => match pgn.get(moves.len()).filter(|m| pos.is_legal(**m)) {
-                        Some(m) => *m,
-                        None => {
-                            if pgn_fallback.is_none() {
-                                faults.push(Fault { ply, kind: "human".into(), message: "the PGN's move does not fit this game (or it ended): the built-in engine plays the human from here".into(), recovered: true });
-                                pgn_fallback =
-                                    Some(Box::new(crate::engine::builtin::Builtin::new(Limits {
-                                        depth: Some(2),
-                                        ..Limits::default()
-                                    })));
-                            }
-                            match pgn_fallback
-                                .as_mut()
-                                .map(|e| e.best_move(&start, &moves, &Limits::default()))
-                            {
-                                Some(Ok(r)) => r.mv,
-                                _ => {
-                                    termination = "fault".into();
-                                    break;
-                                }
-                            }
-                        }
-                    },
-                    None => {
-                        let legal = pos.legal_moves();
-                        legal[rng.random_range(0..legal.len())]
-                    }
-                },
-            };
-            if cfg.illegal_at == Some(ply) {
-                // Fault injection: the person first makes a move no rule allows.
-                match lp.table.inject(&pos, table::Injection::Illegal) {
-                    true => {
-                        lp.table.settle();
-                        let verdict = lp
-                            .stable_reading()
-                            .map(|o| position::infer(&pos, &o, Role::Queen));
-                        let redo = matches!(verdict, Ok(Inference::Illegal { .. }));
-                        faults.push(Fault {
-                            ply,
-                            kind: "redo-your-move".into(),
-                            message: format!("an illegal change was seen ({verdict:?}): redo your move; the game state is unchanged"),
-                            recovered: redo,
-                        });
-                        // The person puts the piece back, then plays a proper move.
-                        lp.table.inject(&pos, table::Injection::UndoIllegal);
-                        lp.table.settle();
-                    }
-                    false => faults.push(Fault {
-                        ply,
-                        kind: "inject".into(),
-                        message: "no illegal move to make here".into(),
-                        recovered: true,
-                    }),
-                }
-            }
-            // The opponent says "done" when the last piece is let go; from
-            // here on only vision decides.
-            if let Err(message) = lp.table.opponent_plays(&mv) {
-                faults.push(Fault {
-                    ply,
-                    kind: "hand".into(),
-                    message,
-                    recovered: false,
-                });
-                termination = "fault".into();
-                break;
-            }
-            if let Some((linger_ply, seconds)) = cfg.linger {
-                if linger_ply == ply {
-                    // Fault injection: the hand comes back over the board and stays.
-                    lp.table.inject(
-                        &pos,
-                        table::Injection::Hover {
-                            at_mm: [120.0, 120.0, 70.0],
-                            seconds,
-                        },
-                    );
-                    lp.table.wait(1.0);
-                }
-            }
-            lp.table.settle();
-            let declared = mv.promotion().unwrap_or(Role::Queen);
-            let detected = match lp.stable_reading() {
-                Ok(o) => match position::infer(&pos, &o, declared) {
-                    Inference::Move(m) => Some(m),
-                    other => {
-                        vision_mismatches += 1;
-                        faults.push(Fault {
-                            ply,
-                            kind: "vision".into(),
-                            message: format!("human move not recognised: {other:?}"),
-                            recovered: false,
-                        });
-                        None
-                    }
-                },
-                Err(e) => {
-                    faults.push(Fault {
-                        ply,
-                        kind: "vision".into(),
-                        message: e,
-                        recovered: false,
+                    let Some(t) = correction(after, expected, &o) else {
+                        return retries;
+                    };
+                    let script = self
+                        .arm
+                        .script_for_transfers(&[t])
+                        .map_err(|e| e.to_string());
+                    let ran = script.and_then(|sc| {
+                        let mut d = self.lp.table.driver();
+                        self.arm
+                            .interpreter
+                            .run(&sc, d.as_mut())
+                            .map_err(|e| e.to_string())
                     });
+                    if ran.is_err() {
+                        return retries;
+                    }
+                    self.lp.table.settle();
+                }
+                Ok(o) => {
+                    self.vision_mismatches += 1;
+                    if let Some(f) = self.faults.last_mut() {
+                        f.message = format!(
+                            "after {retries} corrections the camera still sees {}, expected {}",
+                            o.field(),
+                            expected.field()
+                        );
+                    }
+                    return retries;
+                }
+                Err(e) => {
+                    self.fault(ply, "vision", e, false);
+                    return retries;
+                }
+            }
+        }
+    }
+
+    /// What the human plays next (engine, PGN, random mover or the replay).
+    /// `None` on a fault that ends the game.
+    fn human_choice(&mut self, ply: usize) -> Option<Move> {
+        if self.replaying() {
+            return Some(self.script[self.moves.len()]);
+        }
+        if let Some(e) = self.human_engine.as_mut() {
+            let t_engine = Instant::now();
+            let choice = e.best_move(&self.start, &self.moves, &Limits::default());
+            self.lp.timing.engine_s += t_engine.elapsed().as_secs_f64();
+            return match choice {
+                Ok(r) => Some(r.mv),
+                Err(err) => {
+                    self.fault(ply, "human", err.to_string(), false);
                     None
                 }
             };
-            let Some(seen) = detected else {
-                termination = "fault".into();
-                break;
-            };
-            if seen != mv {
-                vision_mismatches += 1;
-            }
-            let san = shakmaty::san::San::from_move(&pos, seen).to_string();
-            arm.note_other_move(pos.board(), &seen);
-            pos.play_unchecked(seen);
-            moves.push(seen);
-            PlyRecord {
-                ply,
-                by: "human".into(),
-                uci: mv.to_uci(CastlingMode::Standard).to_string(),
-                san,
-                detected_uci: Some(seen.to_uci(CastlingMode::Standard).to_string()),
-                placement_error_mm: None,
-                retries: 0,
-                sim_seconds: lp.table.now_s() - sim0,
-                wall_ms: t_ply.elapsed().as_millis() as u64,
-            }
+        }
+        let pgn_move = match &self.cfg.human {
+            HumanSpec::Pgn(pgn) => Some(
+                pgn.get(self.moves.len())
+                    .filter(|m| self.pos.is_legal(**m))
+                    .copied(),
+            ),
+            _ => None,
         };
-        lp.thumbnails
-            .push(image::imageops::thumbnail(&lp.frame, THUMB_W, THUMB_H));
-        records.push(record);
-        write_pgn(&moves, "*").map_err(io(&cfg.out))?;
-    }
-    if termination == "max-plies" && pos.is_game_over() {
-        termination = ending(&pos).unwrap_or("draw").into();
-    }
-    let result = match termination.as_str() {
-        "checkmate" => {
-            if pos.turn() == Color::White {
-                "0-1"
-            } else {
-                "1-0"
+        match pgn_move {
+            Some(Some(m)) => Some(m),
+            Some(None) => {
+                if self.pgn_fallback.is_none() {
+                    self.fault(ply, "human", "the PGN's move does not fit this game (or it ended): the built-in engine plays the human from here".into(), true);
+                    self.pgn_fallback =
+                        Some(Box::new(crate::engine::builtin::Builtin::new(Limits {
+                            depth: Some(2),
+                            ..Limits::default()
+                        })));
+                }
+                self.pgn_fallback
+                    .as_mut()
+                    .and_then(|e| {
+                        e.best_move(&self.start, &self.moves, &Limits::default())
+                            .ok()
+                    })
+                    .map(|r| r.mv)
+            }
+            None => {
+                let legal = self.pos.legal_moves();
+                Some(legal[self.rng.random_range(0..legal.len())])
             }
         }
-        "stalemate" | "draw" => "1/2-1/2",
-        "end-of-pgn" => cfg.replay.as_ref().map_or("*", |(_, _, r)| r.as_str()),
-        _ => "*",
     }
-    .to_string();
-    write_pgn(&moves, &result).map_err(io(&cfg.out))?;
-    progress.finish_and_clear();
-    let truth = lp.table.truth().unwrap_or_default();
-    let robot_moves = records.iter().filter(|r| r.by == "robot").count();
-    let wall_seconds = t_wall.elapsed().as_secs_f64();
-    let mut timing = lp.timing;
-    timing.calibration_s = calibration_s;
-    timing.physics_and_control_s =
-        (wall_seconds - timing.render_s - timing.vision_s - timing.engine_s - timing.calibration_s)
+
+    /// The human's ply: they play on the board; vision alone says what it was.
+    /// `None` on a fault that ends the game.
+    fn human_ply(&mut self, ply: usize) -> Option<PlyRecord> {
+        let mv = self.human_choice(ply)?;
+        if self.cfg.illegal_at == Some(ply) {
+            // Fault injection: the person first makes a move no rule allows.
+            if self.lp.table.inject(&self.pos, table::Injection::Illegal) {
+                self.lp.table.settle();
+                let verdict = self
+                    .lp
+                    .stable_reading()
+                    .map(|o| position::infer(&self.pos, &o, Role::Queen));
+                let redo = matches!(verdict, Ok(Inference::Illegal { .. }));
+                self.fault(ply, "redo-your-move", format!("an illegal change was seen ({verdict:?}): redo your move; the game state is unchanged"), redo);
+                // The person puts the piece back, then plays a proper move.
+                self.lp
+                    .table
+                    .inject(&self.pos, table::Injection::UndoIllegal);
+                self.lp.table.settle();
+            } else {
+                self.fault(ply, "inject", "no illegal move to make here".into(), true);
+            }
+        }
+        // The opponent says "done" when the last piece is let go; from
+        // here on only vision decides.
+        if let Err(message) = self.lp.table.opponent_plays(&mv) {
+            self.fault(ply, "hand", message, false);
+            return None;
+        }
+        if let Some((linger_ply, seconds)) = self.cfg.linger {
+            if linger_ply == ply {
+                // Fault injection: the hand comes back over the board and stays.
+                self.lp.table.inject(
+                    &self.pos,
+                    table::Injection::Hover {
+                        at_mm: [120.0, 120.0, 70.0],
+                        seconds,
+                    },
+                );
+                self.lp.table.wait(1.0);
+            }
+        }
+        self.lp.table.settle();
+        let declared = mv.promotion().unwrap_or(Role::Queen);
+        let seen = match self.lp.stable_reading() {
+            Ok(o) => match position::infer(&self.pos, &o, declared) {
+                Inference::Move(m) => m,
+                other => {
+                    self.vision_mismatches += 1;
+                    self.fault(
+                        ply,
+                        "vision",
+                        format!("human move not recognised: {other:?}"),
+                        false,
+                    );
+                    return None;
+                }
+            },
+            Err(e) => {
+                self.fault(ply, "vision", e, false);
+                return None;
+            }
+        };
+        if seen != mv {
+            self.vision_mismatches += 1;
+        }
+        let san = shakmaty::san::San::from_move(&self.pos, seen).to_string();
+        self.arm.note_other_move(self.pos.board(), &seen);
+        self.pos.play_unchecked(seen);
+        self.moves.push(seen);
+        Some(PlyRecord {
+            ply,
+            by: "human".into(),
+            uci: mv.to_uci(CastlingMode::Standard).to_string(),
+            san,
+            detected_uci: Some(seen.to_uci(CastlingMode::Standard).to_string()),
+            placement_error_mm: None,
+            retries: 0,
+            sim_seconds: 0.0,
+            wall_ms: 0,
+        })
+    }
+
+    /// The game's result as PGN writes it (`*` while it goes on).
+    pub fn result(&self) -> String {
+        match self.termination.as_deref() {
+            Some("checkmate") => {
+                if self.pos.turn() == Color::White {
+                    "0-1"
+                } else {
+                    "1-0"
+                }
+            }
+            Some("stalemate" | "draw") => "1/2-1/2",
+            Some("end-of-pgn") => self.cfg.replay.as_ref().map_or("*", |(_, _, r)| r.as_str()),
+            _ => "*",
+        }
+        .to_string()
+    }
+
+    fn write_pgn(&self, result: &str) -> Result<(), GameError> {
+        let cfg = &self.cfg;
+        let tags = vec![
+            ("Event".to_string(), "MarineBlue twin game".to_string()),
+            ("Site".to_string(), "marineblue twin".to_string()),
+            ("Date".to_string(), "????.??.??".to_string()),
+            ("White".to_string(), self.white.clone()),
+            ("Black".to_string(), self.black.clone()),
+            ("Result".to_string(), result.to_string()),
+            ("Scene".to_string(), cfg.scene_path.clone()),
+            ("Seed".to_string(), cfg.seed.to_string()),
+        ];
+        let text = crate::pgn::write(&tags, &self.start, &self.moves, result);
+        std::fs::write(cfg.out.join("game.pgn"), text).map_err(io_error(&cfg.out))
+    }
+
+    /// Ends the game where it stands and writes `game.pgn`, `report.json`
+    /// and the contact sheet.
+    ///
+    /// # Errors
+    /// An unwritable out dir.
+    pub fn finish(&mut self) -> Result<Report, GameError> {
+        let mut termination = self.termination.take().unwrap_or("max-plies".into());
+        if termination == "max-plies" && self.pos.is_game_over() {
+            termination = ending(&self.pos).unwrap_or("draw").into();
+        }
+        self.termination = Some(termination.clone());
+        let result = self.result();
+        self.write_pgn(&result)?;
+        let cfg = &self.cfg;
+        let lp = &self.lp;
+        let truth = lp.table.truth().unwrap_or_default();
+        let errors = &self.placement_errors;
+        let robot_moves = self.records.iter().filter(|r| r.by == "robot").count();
+        let wall_seconds = self.t_wall.elapsed().as_secs_f64();
+        let mut timing = lp.timing;
+        timing.calibration_s = self.calibration_s;
+        timing.physics_and_control_s = (wall_seconds
+            - timing.render_s
+            - timing.vision_s
+            - timing.engine_s
+            - timing.calibration_s)
             .max(0.0);
-    let report = Report {
-        result,
-        termination,
-        plies: moves.len(),
-        final_fen: shakmaty::fen::Fen::from_position(&pos, shakmaty::EnPassantMode::Legal)
-            .to_string(),
-        true_final_board: truth.board.clone(),
-        moves: records,
-        robot_moves,
-        max_placement_error_mm: errors.iter().cloned().fold(0.0, f64::max),
-        mean_placement_error_mm: if errors.is_empty() {
-            0.0
-        } else {
-            errors.iter().sum::<f64>() / errors.len() as f64
-        },
-        pieces_knocked_over: truth.knocked_over.len(),
-        vision_mismatches,
-        unrecovered_faults: faults.iter().filter(|f| !f.recovered).count(),
-        sim_seconds: lp.table.now_s(),
-        wall_seconds,
-        faults,
-        knocked_over: truth.knocked_over.clone(),
-        sim_to_wall: lp.table.now_s() / wall_seconds.max(1e-9),
-        wall_breakdown: timing,
-        scene: cfg.scene_path.clone(),
-        seed: cfg.seed,
-        robot_color: if cfg.robot_color == Color::White {
-            "white".into()
-        } else {
-            "black".into()
-        },
-    };
-    let sheet = cfg.out.join("contact-sheet.png");
-    contact_sheet(&lp.thumbnails)
-        .save(&sheet)
-        .map_err(|e| GameError::Io {
-            path: sheet.display().to_string(),
-            source: std::io::Error::other(e),
-        })?;
-    let json = serde_json::to_string_pretty(&report).unwrap_or_default();
-    std::fs::write(cfg.out.join("report.json"), json).map_err(io(&cfg.out))?;
-    Ok(report)
+        let report = Report {
+            result,
+            termination,
+            plies: self.moves.len(),
+            final_fen: shakmaty::fen::Fen::from_position(&self.pos, shakmaty::EnPassantMode::Legal)
+                .to_string(),
+            true_final_board: truth.board.clone(),
+            moves: self.records.clone(),
+            robot_moves,
+            max_placement_error_mm: errors.iter().cloned().fold(0.0, f64::max),
+            mean_placement_error_mm: if errors.is_empty() {
+                0.0
+            } else {
+                errors.iter().sum::<f64>() / errors.len() as f64
+            },
+            pieces_knocked_over: truth.knocked_over.len(),
+            vision_mismatches: self.vision_mismatches,
+            unrecovered_faults: self.faults.iter().filter(|f| !f.recovered).count(),
+            sim_seconds: lp.table.now_s(),
+            wall_seconds,
+            faults: self.faults.clone(),
+            knocked_over: truth.knocked_over.clone(),
+            sim_to_wall: lp.table.now_s() / wall_seconds.max(1e-9),
+            wall_breakdown: timing,
+            scene: cfg.scene_path.clone(),
+            seed: cfg.seed,
+            robot_color: if cfg.robot_color == Color::White {
+                "white".into()
+            } else {
+                "black".into()
+            },
+        };
+        let sheet = cfg.out.join("contact-sheet.png");
+        contact_sheet(&lp.thumbnails)
+            .save(&sheet)
+            .map_err(|e| GameError::Io {
+                path: sheet.display().to_string(),
+                source: std::io::Error::other(e),
+            })?;
+        let json = serde_json::to_string_pretty(&report).unwrap_or_default();
+        std::fs::write(cfg.out.join("report.json"), json).map_err(io_error(&cfg.out))?;
+        Ok(report)
+    }
+}
+
+fn io_error(p: &std::path::Path) -> impl FnOnce(std::io::Error) -> GameError {
+    let path = p.display().to_string();
+    move |source| GameError::Io { path, source }
 }
 
 /// The square where the moved piece ends (the king's for castling).

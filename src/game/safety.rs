@@ -89,10 +89,7 @@ impl<'a> GuardedDriver<'a> {
 
     /// Whether the board is clear of intruders now (takes a frame).
     fn clear(&mut self) -> bool {
-        let t = std::time::Instant::now();
-        let captured = self.lp.table.capture(&mut self.lp.frame);
-        self.lp.timing.render_s += t.elapsed().as_secs_f64();
-        if captured.is_err() {
+        if self.lp.capture().is_err() {
             return true;
         }
         let t = std::time::Instant::now();

@@ -8,9 +8,11 @@ use image::RgbImage;
 use shakmaty::{Chess, Move, Position, Square};
 
 use crate::render::Camera;
+use crate::robot::calibration::CalibrationBench;
 use crate::robot::driver::ServoDriver;
 use crate::sim::driver::SimDriver;
 use crate::sim::hand::HandJob;
+use crate::sim::instruments::SimBench;
 use crate::sim::{frames, World};
 
 /// Faults a test can stage on a table that supports it (the twin).
@@ -60,6 +62,12 @@ pub trait Table {
     fn placement_error_mm(&self, square: Square) -> Option<f64>;
     /// Ground truth, where there is any.
     fn truth(&self) -> Option<Truth>;
+    /// The robot-calibration instruments (ruler, protractor, the operator's
+    /// eye) at this table, where a program can read them; `None` where a
+    /// person reads them and types the figures in.
+    fn calibration_bench(&mut self) -> Option<Box<dyn CalibrationBench + '_>> {
+        None
+    }
 }
 
 /// The digital twin as a table.
@@ -150,6 +158,12 @@ impl Table for TwinTable {
         self.world
             .piece_on(square)
             .map(|i| self.world.offset_from_square_mm(i, square))
+    }
+    fn calibration_bench(&mut self) -> Option<Box<dyn CalibrationBench + '_>> {
+        Some(Box::new(SimBench {
+            world: &mut self.world,
+            commands: 0,
+        }))
     }
     fn truth(&self) -> Option<Truth> {
         let w = &self.world;

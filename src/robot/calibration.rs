@@ -247,6 +247,21 @@ pub fn calibrate(
     plan: &CalibrationPlan,
 ) -> Result<RobotCalibration, RobotCalibrationError> {
     let lengths = bench.measure_lengths();
+    let (maps, maps_down) = measure_maps(bench, plan)?;
+    let corner_units: [[i32; 4]; 4] =
+        std::array::from_fn(|k| bench.jog_over(CORNERS[k], plan.jog_starts[k]));
+    assemble(lengths, maps, maps_down, &corner_units, plan)
+}
+
+/// Part 2: every servo read by the protractor at the plan's positions, from
+/// below and from above, and fitted. Returns the up and the down maps.
+///
+/// # Errors
+/// A servo whose readings do not fit.
+pub fn measure_maps(
+    bench: &mut dyn CalibrationBench,
+    plan: &CalibrationPlan,
+) -> Result<(Vec<ServoMap>, Vec<ServoMap>), RobotCalibrationError> {
     let mut maps = Vec::with_capacity(5);
     let mut maps_down = Vec::with_capacity(5);
     for servo in 0..5 {
@@ -259,8 +274,23 @@ pub fn calibrate(
             out.push(ServoMap::fit(&pts).ok_or(RobotCalibrationError::Fit { servo: servo + 1 })?);
         }
     }
+    Ok((maps, maps_down))
+}
+
+/// The calibration from the three parts' results: lengths, the fitted maps,
+/// and the servo units (1–4) of the arm trained over a1, h1, h8 and a8.
+///
+/// # Errors
+/// A trained corner the fitted model cannot reach.
+pub fn assemble(
+    lengths_mm: [f64; 5],
+    maps: Vec<ServoMap>,
+    maps_down: Vec<ServoMap>,
+    corner_units: &[[i32; 4]; 4],
+    plan: &CalibrationPlan,
+) -> Result<RobotCalibration, RobotCalibrationError> {
     let mut cal = RobotCalibration {
-        lengths_mm: lengths,
+        lengths_mm,
         plane_height_mm: plan.plane_height_mm,
         maps,
         maps_down,
@@ -272,8 +302,7 @@ pub fn calibrate(
         approach_units: plan.approach_units,
     };
     let arm = cal.arm_model();
-    for (k, sq) in CORNERS.iter().enumerate() {
-        let u = bench.jog_over(*sq, plan.jog_starts[k]);
+    for (k, (sq, u)) in CORNERS.iter().zip(corner_units).enumerate() {
         let joints = [0, 1, 2].map(|i| cal.maps[i].angle_deg(u[i] as f64));
         let alpha = cal.maps[3].angle_deg(u[3] as f64);
         let p = arm.forward([joints[0], joints[1], joints[2], alpha]);

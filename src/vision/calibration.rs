@@ -368,30 +368,7 @@ pub fn calibrate(
     };
     boot_classifier.classify_into(img.as_raw(), &mut map.classes);
     let corners = board::find_corners(&map, &mut board::Scratch::default())?;
-
-    // 2. Orientation: squares' parity and pieces' lightness must agree.
-    let mut best: Option<(f64, u8, Homography)> = None;
-    for k in 0..4u8 {
-        let Some(hm) =
-            board::board_homography(&corners, Orientation { a1_corner: k }, settings.frame_ratio)
-        else {
-            continue;
-        };
-        let s = sample_classes(img, &hm, layout, |_, _| true);
-        let mean_v = |v: &Vec<Vector3<f64>>| {
-            if v.is_empty() {
-                0.0
-            } else {
-                v.iter().map(|f| f.z).sum::<f64>() / v.len() as f64
-            }
-        };
-        let score = (mean_v(&s[0]) - mean_v(&s[1])) + (mean_v(&s[2]) - mean_v(&s[3]));
-        if best.as_ref().is_none_or(|b| score > b.0) {
-            best = Some((score, k, hm));
-        }
-    }
-    let (_, a1_corner, hm) =
-        best.ok_or_else(|| CalibrationError::Frame("degenerate board corners".into()))?;
+    let (a1_corner, hm) = orient(img, &corners, layout, settings.frame_ratio)?;
 
     // 3. Samples and domains; *other* from the ring just outside the frame.
     let samples = sample_classes(img, &hm, layout, |_, _| true);
@@ -413,6 +390,151 @@ pub fn calibrate(
         }
     }
     let domains = fit_domains(&samples, &other)?;
+    finish(img, &hm, a1_corner, layout, domains, settings)
+}
+
+/// A colour sample a person took by clicking on a frame: the class they
+/// say the pixel shows, and where (pixels).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ClickSample {
+    pub class: Class,
+    pub x: u32,
+    pub y: u32,
+}
+
+/// Radius of the pixel disc one click samples, pixels.
+pub const CLICK_RADIUS_PX: i64 = 3;
+
+/// Calibrates from one frame showing `layout` with the colour domains taken
+/// from a person's clicks (the paper's GUI procedure): every click samples a
+/// small disc of pixels for its class; the board is then found with those
+/// domains, oriented, and the occupancy threshold fitted as in [`calibrate`].
+/// At least one click per board class is needed (*other* is optional).
+///
+/// # Errors
+/// A class with no clicks, no board found with the clicked colours, or a
+/// calibration that cannot read its own frame back.
+pub fn calibrate_from_clicks(
+    img: &RgbImage,
+    layout: &Board,
+    clicks: &[ClickSample],
+    settings: CalibrationSettings,
+) -> Result<VisionCalibration, CalibrationError> {
+    let domains = domains_from_clicks(img, clicks)?;
+    let (w, h) = img.dimensions();
+    let classifier = Classifier::new(&domains, settings.max_distance);
+    let mut map = ClassMap {
+        width: w,
+        height: h,
+        classes: Vec::new(),
+    };
+    classifier.classify_into(img.as_raw(), &mut map.classes);
+    let corners = board::find_corners(&map, &mut board::Scratch::default()).map_err(|e| {
+        CalibrationError::Frame(format!(
+            "{e} with the clicked colours: the board's dark frame is found as dark-square pixels, so click on the frame as dark-square too"
+        ))
+    })?;
+    let (a1_corner, hm) = orient(img, &corners, layout, settings.frame_ratio)?;
+    finish(img, &hm, a1_corner, layout, domains, settings)
+}
+
+/// The colour domains of clicked samples (a disc of [`CLICK_RADIUS_PX`]
+/// around each click); *other* only where it was clicked.
+///
+/// # Errors
+/// A board class with no clicks.
+pub fn domains_from_clicks(
+    img: &RgbImage,
+    clicks: &[ClickSample],
+) -> Result<Vec<Domain>, CalibrationError> {
+    let (w, h) = img.dimensions();
+    let mut samples: [Vec<Vector3<f64>>; 5] = Default::default();
+    for c in clicks {
+        for dy in -CLICK_RADIUS_PX..=CLICK_RADIUS_PX {
+            for dx in -CLICK_RADIUS_PX..=CLICK_RADIUS_PX {
+                let (x, y) = (c.x as i64 + dx, c.y as i64 + dy);
+                if dx * dx + dy * dy > CLICK_RADIUS_PX * CLICK_RADIUS_PX
+                    || x < 0
+                    || y < 0
+                    || x >= w as i64
+                    || y >= h as i64
+                {
+                    continue;
+                }
+                samples[c.class as usize].push(feature(img.get_pixel(x as u32, y as u32).0));
+            }
+        }
+    }
+    let mut domains = Vec::with_capacity(5);
+    for class in Class::ALL {
+        let s = &samples[class as usize];
+        let fitted = if class == Class::Other {
+            Domain::fit_robust(class, s)
+        } else {
+            Domain::fit(class, s)
+        };
+        match fitted {
+            Some(d) => domains.push(d),
+            None if class == Class::Other => {}
+            None => {
+                return Err(CalibrationError::Frame(format!(
+                    "no samples of {class:?}: click on at least one {} pixel",
+                    match class {
+                        Class::LightSquare => "light square",
+                        Class::DarkSquare => "dark square",
+                        Class::LightPiece => "light piece",
+                        _ => "dark piece",
+                    }
+                )))
+            }
+        }
+    }
+    Ok(domains)
+}
+
+/// The orientation whose squares' parity and pieces' lightness agree with
+/// the layout: the a1 corner and the board homography.
+fn orient(
+    img: &RgbImage,
+    corners: &board::ImageCorners,
+    layout: &Board,
+    frame_ratio: f64,
+) -> Result<(u8, Homography), CalibrationError> {
+    let mut best: Option<(f64, u8, Homography)> = None;
+    for k in 0..4u8 {
+        let Some(hm) = board::board_homography(corners, Orientation { a1_corner: k }, frame_ratio)
+        else {
+            continue;
+        };
+        let s = sample_classes(img, &hm, layout, |_, _| true);
+        let mean_v = |v: &Vec<Vector3<f64>>| {
+            if v.is_empty() {
+                0.0
+            } else {
+                v.iter().map(|f| f.z).sum::<f64>() / v.len() as f64
+            }
+        };
+        let score = (mean_v(&s[0]) - mean_v(&s[1])) + (mean_v(&s[2]) - mean_v(&s[3]));
+        if best.as_ref().is_none_or(|b| score > b.0) {
+            best = Some((score, k, hm));
+        }
+    }
+    let (_, a1_corner, hm) =
+        best.ok_or_else(|| CalibrationError::Frame("degenerate board corners".into()))?;
+    Ok((a1_corner, hm))
+}
+
+/// The calibration from its domains: the occupancy threshold between the
+/// emptiest occupied and the fullest empty square, then the read-back check.
+fn finish(
+    img: &RgbImage,
+    hm: &Homography,
+    a1_corner: u8,
+    layout: &Board,
+    domains: Vec<Domain>,
+    settings: CalibrationSettings,
+) -> Result<VisionCalibration, CalibrationError> {
+    let (w, h) = img.dimensions();
     let mut cal = VisionCalibration {
         resolution: [w, h],
         frame_ratio: settings.frame_ratio,
@@ -424,12 +546,15 @@ pub fn calibrate(
         debounce_frames: settings.debounce_frames,
         domains,
     };
-
-    // 4. Threshold between the emptiest occupied and the fullest empty square.
-    let classifier = cal.classifier();
-    classifier.classify_into(img.as_raw(), &mut map.classes);
+    let mut map = ClassMap {
+        width: w,
+        height: h,
+        classes: Vec::new(),
+    };
+    cal.classifier()
+        .classify_into(img.as_raw(), &mut map.classes);
     let window = Window::new(cal.window_radius, 16);
-    let (_, evidence) = board::occupancy(&map, &hm, &window, 0.5);
+    let (_, evidence) = board::occupancy(&map, hm, &window, 0.5);
     let want = Occupancy::from_board(layout);
     let (mut max_empty, mut min_full) = (0.0f64, 1.0f64);
     for r in 0..8 {
@@ -448,7 +573,7 @@ pub fn calibrate(
         )));
     }
     cal.occupied_threshold = (max_empty + min_full) / 2.0;
-    let (read, _) = board::occupancy(&map, &hm, &window, cal.occupied_threshold);
+    let (read, _) = board::occupancy(&map, hm, &window, cal.occupied_threshold);
     if read != want {
         return Err(CalibrationError::Frame(format!(
             "the calibration frame reads {} instead of {}",

@@ -1,0 +1,1008 @@
+//! The GUI's workbench: everything the page can do, without HTTP. One
+//! worker thread owns it (the world, the camera and the engines stay on that
+//! thread); the server sends it [`Action`]s and reads what it publishes in
+//! [`Live`].
+//!
+//! Two stages, as at a real table:
+//! - **Game**: the pieces are set up and a game goes on (stepped, or played
+//!   ply after ply while "playing"); vision calibration is done here, on a
+//!   frame of a known position.
+//! - **Bench**: the board is cleared for robot calibration; the servos are
+//!   jogged by hand (the Robix teach mode), the instruments read lengths and
+//!   angles, the four corner squares are trained.
+//!
+//! Boundaries hold as in `play`: vision calibrates from pixels and the
+//! person's clicks, robot calibration from its instruments' readings and the
+//! trained units; the arm's state shown is what the controller was told
+//! (telemetry) and what the calibration makes of it.
+
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+
+use image::RgbImage;
+use serde::{Deserialize, Serialize};
+use serde_json::{json, Value};
+use shakmaty::{Board, Color, Position, Square};
+
+use crate::engine::EngineSpec;
+use crate::game::table::{Table, TwinTable};
+use crate::game::{Game, GameConfig, HumanSpec};
+use crate::render::Camera;
+use crate::rig;
+use crate::robot::calibration::{
+    self as robot_cal, CalibrationPlan, RobotCalibration, ServoMap, CORNERS,
+};
+use crate::robot::kinematics::IkResult;
+use crate::robot::nominal;
+use crate::scene::Scene;
+use crate::sim::World;
+use crate::vision::calibration::{self as vision_cal, ClickSample, VisionCalibration};
+use crate::vision::classify::{Class, Classifier};
+use crate::vision::{overlay, Vision};
+
+/// Jog steps, units: fine and coarse (the teach mode's two speeds).
+pub const FINE_STEP_UNITS: i32 = 5;
+pub const COARSE_STEP_UNITS: i32 = 50;
+/// Plies a GUI game may last.
+const MAX_PLIES: usize = 400;
+
+/// What the page asks for. JSON: `{"action": "robot-jog", "servo": 2, "delta": 5}`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(tag = "action", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Action {
+    /// Sets the pieces up and starts a new game (paused).
+    NewGame {
+        /// Engine SPEC of the robot (`builtin`, `uci:/usr/games/stockfish`, ...).
+        robot_engine: String,
+        /// `white` or `black`.
+        robot_color: String,
+    },
+    Play,
+    Pause,
+    /// Plays one ply.
+    Step,
+    /// At the next human ply the person first makes a move no rule allows.
+    StageIllegalMove,
+    /// Takes the calibration frame (of the position on the board).
+    VisionFrame,
+    /// A colour sample: the class the pixel at (x, y) of the calibration frame shows.
+    VisionSample {
+        class: Class,
+        x: u32,
+        y: u32,
+    },
+    VisionUndo,
+    VisionClear,
+    /// Calibrates from the clicked samples.
+    VisionRecompute,
+    /// Calibrates from the frame alone (the automatic procedure).
+    VisionAuto,
+    /// Saves the recomputed calibration and puts it to use.
+    VisionSave {
+        path: String,
+    },
+    /// Clears the board for robot calibration.
+    RobotClearBoard,
+    /// Moves servo 1–5 by `delta` units.
+    RobotJog {
+        servo: usize,
+        delta: i32,
+    },
+    RobotGripper {
+        open: bool,
+    },
+    RobotPark,
+    /// Moves the arm near corner square `corner` (0–3: a1, h1, h8, a8) by the drawings.
+    RobotGoNear {
+        corner: usize,
+    },
+    /// Records the arm's pose as over the centre of corner square `corner`.
+    RobotRecordCorner {
+        corner: usize,
+    },
+    /// The ruler: segment lengths.
+    RobotMeasureLengths,
+    /// The protractor: every servo's angle map, up and down.
+    RobotMeasureMaps,
+    /// Fits the calibration from the parts and shows its reach map.
+    RobotCompute,
+    /// Saves the computed calibration and puts it to use.
+    RobotSave {
+        path: String,
+    },
+}
+
+/// Something the page should tell the user.
+#[derive(Debug, Clone, Serialize)]
+pub struct Event {
+    pub seq: u64,
+    /// `info`, `fault`, `redo` or `error`.
+    pub level: &'static str,
+    pub message: String,
+}
+
+/// What the worker publishes for the server: the latest images (live frame
+/// and its vision layers, the calibration frame and its layers) and the state.
+pub struct Live {
+    /// Reads the live frames for the overlay (same calibration as the game's).
+    vision: Vision,
+    images: Vec<(&'static str, u64, RgbImage)>,
+    png: Vec<(&'static str, u64, Arc<Vec<u8>>)>,
+    /// What vision made of the last live frame.
+    reading: Value,
+    state: Value,
+    version: u64,
+}
+
+impl Live {
+    fn new(vision: Vision) -> Live {
+        Live {
+            vision,
+            images: Vec::new(),
+            png: Vec::new(),
+            reading: Value::Null,
+            state: Value::Null,
+            version: 0,
+        }
+    }
+
+    fn put(&mut self, name: &'static str, img: RgbImage) {
+        self.version += 1;
+        let v = self.version;
+        match self.images.iter_mut().find(|e| e.0 == name) {
+            Some(e) => {
+                e.1 = v;
+                e.2 = img;
+            }
+            None => self.images.push((name, v, img)),
+        }
+    }
+
+    /// A new live frame: stored with its classification map (the paper's
+    /// Figure 3) and the detected grid and occupancy (Figure 4).
+    pub fn show_frame(&mut self, frame: &RgbImage) {
+        match self.vision.analyse(frame) {
+            Ok(r) => {
+                let corners: Vec<[f64; 2]> = r.corners.iter().map(|p| [p.x, p.y]).collect();
+                let grid: Vec<[f64; 2]> = [[0.0, 0.0], [8.0, 0.0], [8.0, 8.0], [0.0, 8.0]]
+                    .iter()
+                    .map(|p| r.homography.apply(*p))
+                    .collect();
+                self.reading = json!({
+                    "ok": true,
+                    "frame_corners_px": corners,
+                    "grid_corners_px": grid,
+                    "occupancy": r.occupancy.field(),
+                    "occluded": r.occluded,
+                });
+                let annotated = overlay::annotate(frame, &r, self.vision.calibration.frame_ratio);
+                self.put("overlay", annotated);
+            }
+            Err(e) => {
+                self.reading = json!({"ok": false, "error": e.to_string()});
+                self.put("overlay", frame.clone());
+            }
+        }
+        let classes = self.vision.class_map().to_image();
+        self.put("classes", classes);
+        self.put("frame", frame.clone());
+    }
+
+    /// The PNG of an image (encoded once per version).
+    pub fn png(&mut self, name: &str) -> Option<Arc<Vec<u8>>> {
+        let (n, v, img) = self.images.iter().find(|e| e.0 == name)?;
+        if let Some(p) = self.png.iter().find(|p| p.0 == *n && p.1 == *v) {
+            return Some(p.2.clone());
+        }
+        let mut bytes = Vec::new();
+        img.write_to(
+            &mut std::io::Cursor::new(&mut bytes),
+            image::ImageFormat::Png,
+        )
+        .ok()?;
+        let bytes = Arc::new(bytes);
+        self.png.retain(|p| p.0 != *n);
+        self.png.push((n, *v, bytes.clone()));
+        Some(bytes)
+    }
+
+    /// The state the page polls: the worker's last state plus the images'
+    /// versions and the live reading (both change during a ply).
+    pub fn state(&self) -> Value {
+        let mut s = self.state.clone();
+        if let Value::Object(m) = &mut s {
+            let images: serde_json::Map<String, Value> = self
+                .images
+                .iter()
+                .map(|(n, v, _)| (n.to_string(), json!(v)))
+                .collect();
+            m.insert("images".into(), Value::Object(images));
+            m.insert("reading".into(), self.reading.clone());
+        }
+        s
+    }
+}
+
+enum Stage {
+    Game(Box<Game>),
+    /// The board cleared for robot calibration.
+    Bench(Box<TwinTable>),
+}
+
+#[derive(Default)]
+struct VisionSession {
+    frame: Option<RgbImage>,
+    layout: Board,
+    clicks: Vec<ClickSample>,
+    candidate: Option<VisionCalibration>,
+}
+
+#[derive(Default)]
+struct RobotSession {
+    lengths_mm: Option<[f64; 5]>,
+    maps: Option<(Vec<ServoMap>, Vec<ServoMap>)>,
+    corners: [Option<[i32; 4]>; 4],
+    candidate: Option<RobotCalibration>,
+}
+
+/// Settings of a GUI session.
+#[derive(Debug, Clone)]
+pub struct WorkbenchConfig {
+    pub scene: Scene,
+    pub scene_path: String,
+    pub seed: u64,
+    /// Where games write `game.pgn` and `report.json`.
+    pub out: PathBuf,
+    /// Calibrations to start with (else calibrated in the twin at start).
+    pub vision: Option<VisionCalibration>,
+    pub robot: Option<RobotCalibration>,
+}
+
+/// The GUI's state and everything it can do.
+pub struct Workbench {
+    cfg: WorkbenchConfig,
+    plan: CalibrationPlan,
+    stage: Stage,
+    vision_cal: VisionCalibration,
+    robot_cal: RobotCalibration,
+    vision: VisionSession,
+    robot: RobotSession,
+    playing: bool,
+    robot_engine: String,
+    robot_color: Color,
+    faults_seen: usize,
+    events: Vec<Event>,
+    seq: u64,
+    live: Arc<Mutex<Live>>,
+}
+
+/// Why the workbench could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum StartError {
+    #[error(transparent)]
+    Rig(#[from] rig::RigError),
+    #[error(transparent)]
+    Robot(#[from] robot_cal::RobotCalibrationError),
+    #[error(transparent)]
+    Game(#[from] crate::game::GameError),
+}
+
+fn lock(live: &Mutex<Live>) -> std::sync::MutexGuard<'_, Live> {
+    // A panic while holding the lock leaves images, never broken invariants.
+    live.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+impl Workbench {
+    /// Calibrates what was not given (in the twin, as `play` does) and sets a game up.
+    ///
+    /// # Errors
+    /// No graphics adapter, a calibration that failed, engines that cannot start.
+    pub fn new(cfg: WorkbenchConfig) -> Result<Workbench, StartError> {
+        let scene = &cfg.scene;
+        let mut events = Vec::new();
+        let vision_cal = match &cfg.vision {
+            Some(v) => v.clone(),
+            None => {
+                events.push("vision calibrated automatically on a twin frame of the start position (the Vision tab redoes it by hand)");
+                rig::calibrate_vision(scene, cfg.seed)?
+            }
+        };
+        let robot_cal = match &cfg.robot {
+            Some(r) => r.clone(),
+            None => {
+                events.push("robot calibrated automatically with the twin's instruments (the Robot tab redoes it by hand)");
+                rig::calibrate_robot(scene, cfg.seed)?
+            }
+        };
+        let live = Arc::new(Mutex::new(Live::new(Vision::new(vision_cal.clone()))));
+        let plan = rig::robot_plan(scene);
+        let empty = TwinTable::new(
+            World::new(scene, &Board::empty(), cfg.seed),
+            Camera::new(scene, cfg.seed).map_err(rig::RigError::from)?,
+        );
+        let mut wb = Workbench {
+            plan,
+            stage: Stage::Bench(Box::new(empty)),
+            vision_cal,
+            robot_cal,
+            vision: VisionSession::default(),
+            robot: RobotSession::default(),
+            playing: false,
+            robot_engine: "builtin".into(),
+            robot_color: Color::Black,
+            faults_seen: 0,
+            events: Vec::new(),
+            seq: 0,
+            live,
+            cfg,
+        };
+        for e in events {
+            wb.event("info", e.to_string());
+        }
+        wb.new_game("builtin", Color::Black)?;
+        wb.publish();
+        Ok(wb)
+    }
+
+    /// Where the worker publishes images and state.
+    pub fn live(&self) -> Arc<Mutex<Live>> {
+        self.live.clone()
+    }
+
+    /// Whether the worker should play the next ply without being asked.
+    pub fn wants_to_play(&self) -> bool {
+        self.playing
+    }
+
+    fn event(&mut self, level: &'static str, message: String) {
+        self.seq += 1;
+        self.events.push(Event {
+            seq: self.seq,
+            level,
+            message,
+        });
+        if self.events.len() > 200 {
+            self.events.remove(0);
+        }
+    }
+
+    fn table(&mut self) -> &mut dyn Table {
+        match &mut self.stage {
+            Stage::Game(g) => g.table(),
+            Stage::Bench(t) => t.as_mut(),
+        }
+    }
+
+    /// Takes a live frame and publishes it.
+    fn look(&mut self) {
+        let [w, h] = self.cfg.scene.camera.resolution;
+        let mut frame = RgbImage::new(w, h);
+        match self.table().capture(&mut frame) {
+            Ok(()) => lock(&self.live).show_frame(&frame),
+            Err(e) => self.event("error", format!("camera: {e}")),
+        }
+    }
+
+    fn new_game(&mut self, engine: &str, color: Color) -> Result<(), StartError> {
+        let spec: EngineSpec = engine.parse().map_err(crate::game::GameError::from)?;
+        let mut cfg = GameConfig::new(self.cfg.scene.clone(), self.cfg.out.clone());
+        cfg.scene_path = self.cfg.scene_path.clone();
+        cfg.seed = self.cfg.seed;
+        cfg.robot_engine = spec;
+        cfg.robot_color = color;
+        cfg.human = HumanSpec::Engine(EngineSpec::Builtin(crate::engine::Limits {
+            depth: Some(2),
+            ..crate::engine::Limits::default()
+        }));
+        cfg.max_plies = MAX_PLIES;
+        let table = crate::game::twin_table(&cfg)?;
+        let mut game = Game::new(
+            cfg,
+            Box::new(table),
+            self.vision_cal.clone(),
+            self.robot_cal.clone(),
+            0.0,
+        )?;
+        let live = self.live.clone();
+        game.set_frame_observer(Box::new(move |f| lock(&live).show_frame(f)));
+        self.stage = Stage::Game(Box::new(game));
+        self.robot_engine = engine.to_string();
+        self.robot_color = color;
+        self.playing = false;
+        self.faults_seen = 0;
+        self.look();
+        Ok(())
+    }
+
+    /// Does what the page asked; `Err` is a message for the page.
+    pub fn act(&mut self, action: Action) -> Result<String, String> {
+        let r = self.dispatch(action);
+        match &r {
+            Ok(m) if !m.is_empty() => self.event("info", m.clone()),
+            Err(e) => self.event("error", e.clone()),
+            _ => {}
+        }
+        self.publish();
+        r
+    }
+
+    fn dispatch(&mut self, action: Action) -> Result<String, String> {
+        match action {
+            Action::NewGame {
+                robot_engine,
+                robot_color,
+            } => {
+                let color = match robot_color.as_str() {
+                    "white" => Color::White,
+                    "black" => Color::Black,
+                    other => {
+                        return Err(format!("robot colour {other:?}: expected white or black"))
+                    }
+                };
+                self.new_game(&robot_engine, color)
+                    .map_err(|e| format!("new game: {e}"))?;
+                Ok(format!(
+                    "new game: the robot ({robot_engine}) plays {robot_color}"
+                ))
+            }
+            Action::Play => {
+                self.game()?;
+                self.playing = true;
+                Ok(String::new())
+            }
+            Action::Pause => {
+                self.playing = false;
+                Ok(String::new())
+            }
+            Action::Step => {
+                self.game()?;
+                self.playing = false;
+                self.step();
+                Ok(String::new())
+            }
+            Action::StageIllegalMove => {
+                let g = self.game()?;
+                let ply = g.stage_illegal_human_move();
+                Ok(format!(
+                    "at ply {ply} the person will first make an illegal move"
+                ))
+            }
+            Action::VisionFrame => self.vision_frame(),
+            Action::VisionSample { class, x, y } => {
+                let frame = self
+                    .vision
+                    .frame
+                    .as_ref()
+                    .ok_or("take a calibration frame first")?;
+                if x >= frame.width() || y >= frame.height() {
+                    return Err(format!(
+                        "sample ({x}, {y}) is outside the {}×{} frame",
+                        frame.width(),
+                        frame.height()
+                    ));
+                }
+                self.vision.clicks.push(ClickSample { class, x, y });
+                self.vision.candidate = None;
+                Ok(String::new())
+            }
+            Action::VisionUndo => {
+                self.vision.clicks.pop();
+                Ok(String::new())
+            }
+            Action::VisionClear => {
+                self.vision.clicks.clear();
+                self.vision.candidate = None;
+                Ok(String::new())
+            }
+            Action::VisionRecompute => self.vision_recompute(false),
+            Action::VisionAuto => self.vision_recompute(true),
+            Action::VisionSave { path } => {
+                let cal = self
+                    .vision
+                    .candidate
+                    .clone()
+                    .ok_or("recompute the calibration before saving it")?;
+                let path = PathBuf::from(path.trim());
+                save_toml(&path, |p| cal.save(p))?;
+                self.vision_cal = cal.clone();
+                lock(&self.live).vision = Vision::new(cal.clone());
+                if let Stage::Game(g) = &mut self.stage {
+                    g.set_vision_calibration(cal);
+                }
+                self.look();
+                Ok(format!(
+                    "vision calibration saved to {} and in use",
+                    path.display()
+                ))
+            }
+            Action::RobotClearBoard => {
+                let scene = &self.cfg.scene;
+                let table = TwinTable::new(
+                    World::new(scene, &Board::empty(), self.cfg.seed),
+                    Camera::new(scene, self.cfg.seed).map_err(|e| e.to_string())?,
+                );
+                self.stage = Stage::Bench(Box::new(table));
+                self.playing = false;
+                self.look();
+                Ok("the board is cleared for robot calibration (New game sets the pieces up again)".into())
+            }
+            Action::RobotJog { servo, delta } => {
+                self.bench()?;
+                if !(1..=5).contains(&servo) {
+                    return Err(format!("servo {servo}: the arm has servos 1 to 5"));
+                }
+                let now = self.table().commanded_units(servo - 1).round() as i32;
+                let target = now.saturating_add(delta);
+                self.move_servos(&[(servo, target)])?;
+                Ok(String::new())
+            }
+            Action::RobotGripper { open } => {
+                self.bench()?;
+                let g = rig::robot_gripper(&self.cfg.scene);
+                let opening = if open { g.open_mm } else { 0.0 };
+                let angle = (opening - g.opening_at_zero_deg_mm) / g.opening_mm_per_deg;
+                let cal = &self.robot_cal;
+                let units = cal.maps[4]
+                    .units_for(angle)
+                    .ok_or("the gripper's map has no units for that opening")?
+                    .clamp(cal.min_units[4], cal.max_units[4]);
+                self.move_servos(&[(5, units)])?;
+                Ok(String::new())
+            }
+            Action::RobotPark => {
+                self.bench()?;
+                let park = self.plan.park_units;
+                let targets: Vec<(usize, i32)> = (0..5).map(|i| (i + 1, park[i])).collect();
+                self.move_servos(&targets)?;
+                Ok(String::new())
+            }
+            Action::RobotGoNear { corner } => {
+                self.bench()?;
+                let start =
+                    *self.plan.jog_starts.get(corner).ok_or_else(|| {
+                        format!("corner {corner}: expected 0 to 3 (a1, h1, h8, a8)")
+                    })?;
+                let targets: Vec<(usize, i32)> = (0..4).map(|i| (i + 1, start[i])).collect();
+                self.move_servos(&targets)?;
+                Ok(format!(
+                    "near {} by the drawings: jog until the grasp point is over its centre, then record it",
+                    CORNERS[corner]
+                ))
+            }
+            Action::RobotRecordCorner { corner } => {
+                self.bench()?;
+                if corner >= 4 {
+                    return Err(format!("corner {corner}: expected 0 to 3 (a1, h1, h8, a8)"));
+                }
+                let units: [i32; 4] =
+                    std::array::from_fn(|i| self.table().commanded_units(i).round() as i32);
+                self.robot.corners[corner] = Some(units);
+                self.robot.candidate = None;
+                Ok(format!("{} recorded at units {units:?}", CORNERS[corner]))
+            }
+            Action::RobotMeasureLengths => {
+                self.bench()?;
+                let bench = self
+                    .table()
+                    .calibration_bench()
+                    .ok_or("this table has no ruler")?;
+                let mut bench = bench;
+                let l = bench.measure_lengths();
+                drop(bench);
+                self.robot.lengths_mm = Some(l);
+                self.robot.candidate = None;
+                Ok(format!(
+                    "lengths measured: l1 {:.1}, l2 {:.1}, l3 {:.1}, l4 {:.1}, gripper {:.1} mm",
+                    l[0], l[1], l[2], l[3], l[4]
+                ))
+            }
+            Action::RobotMeasureMaps => {
+                self.bench()?;
+                let plan = self.plan.clone();
+                let measured = {
+                    let mut bench = self
+                        .table()
+                        .calibration_bench()
+                        .ok_or("this table has no protractor")?;
+                    robot_cal::measure_maps(bench.as_mut(), &plan)
+                };
+                let maps = measured.map_err(|e| e.to_string())?;
+                let rms: Vec<String> = maps
+                    .0
+                    .iter()
+                    .zip(&maps.1)
+                    .map(|(u, d)| format!("{:.2}/{:.2}", u.rms_deg, d.rms_deg))
+                    .collect();
+                self.robot.maps = Some(maps);
+                self.robot.candidate = None;
+                self.look();
+                Ok(format!(
+                    "angle maps measured; fit residuals up/down per servo, degrees: {}",
+                    rms.join(", ")
+                ))
+            }
+            Action::RobotCompute => {
+                let cal = self.robot_compute()?;
+                let reach = reach_map(&self.cfg.scene, &cal);
+                let n = reach.iter().filter(|r| r.reachable).count();
+                self.robot.candidate = Some(cal);
+                Ok(format!(
+                    "robot calibration computed: {n} of 64 squares reachable"
+                ))
+            }
+            Action::RobotSave { path } => {
+                let cal = match self.robot.candidate.clone() {
+                    Some(c) => c,
+                    None => self.robot_compute()?,
+                };
+                let path = PathBuf::from(path.trim());
+                save_toml(&path, |p| cal.save(p))?;
+                self.robot_cal = cal.clone();
+                self.robot.candidate = Some(cal.clone());
+                if let Stage::Game(g) = &mut self.stage {
+                    g.set_robot_calibration(cal);
+                }
+                Ok(format!(
+                    "robot calibration saved to {} and in use from the next game",
+                    path.display()
+                ))
+            }
+        }
+    }
+
+    fn game(&mut self) -> Result<&mut Game, String> {
+        match &mut self.stage {
+            Stage::Game(g) => Ok(g),
+            Stage::Bench(_) => {
+                Err("the board is cleared for robot calibration: start a new game first".into())
+            }
+        }
+    }
+
+    fn bench(&self) -> Result<(), String> {
+        match self.stage {
+            Stage::Bench(_) => Ok(()),
+            Stage::Game(_) => Err(
+                "the arm is jogged with the board cleared: press \"Clear the board\" in the Robot tab first"
+                    .into(),
+            ),
+        }
+    }
+
+    /// Sends servos (1-based) to units through the controller port, checking
+    /// the controller's limits first. Downward moves overshoot by the
+    /// approach distance and come back up, so every pose is reached from
+    /// below, as the angle maps and corner training assume.
+    fn move_servos(&mut self, targets: &[(usize, i32)]) -> Result<(), String> {
+        for &(servo, units) in targets {
+            let (lo, hi) = (
+                self.plan.min_units[servo - 1],
+                self.plan.max_units[servo - 1],
+            );
+            if units < lo || units > hi {
+                return Err(format!(
+                    "servo {servo}: {units} units is past its limits {lo}..{hi}; the arm did not move"
+                ));
+            }
+        }
+        let approach = self.plan.approach_units;
+        let mut pre = Vec::new();
+        let mut fin = Vec::new();
+        for &(servo, units) in targets {
+            let now = self.table().commanded_units(servo - 1).round() as i32;
+            let lo = self.plan.min_units[servo - 1];
+            if units < now && servo <= 4 {
+                pre.push(format!("{servo} to {}", (units - approach).max(lo)));
+            }
+            fin.push(format!("{servo} to {units}"));
+        }
+        let mut d = self.table().driver();
+        for cmd in [pre, fin] {
+            if cmd.is_empty() {
+                continue;
+            }
+            d.send(&format!("move {}", cmd.join(", ")))
+                .and_then(|_| d.wait_motion())
+                .map_err(|e| format!("controller: {e}"))?;
+        }
+        drop(d);
+        self.table().settle();
+        self.look();
+        Ok(())
+    }
+
+    fn robot_compute(&self) -> Result<RobotCalibration, String> {
+        let lengths = self
+            .robot
+            .lengths_mm
+            .ok_or("measure the segment lengths first (Measure lengths)")?;
+        let (up, down) = self
+            .robot
+            .maps
+            .clone()
+            .ok_or("measure the angle maps first (Measure angle maps)")?;
+        let missing: Vec<String> = CORNERS
+            .iter()
+            .zip(&self.robot.corners)
+            .filter(|(_, c)| c.is_none())
+            .map(|(s, _)| s.to_string())
+            .collect();
+        if !missing.is_empty() {
+            return Err(format!(
+                "record the corner square{} {} first",
+                if missing.len() > 1 { "s" } else { "" },
+                missing.join(", ")
+            ));
+        }
+        let corners: [[i32; 4]; 4] =
+            std::array::from_fn(|k| self.robot.corners[k].unwrap_or_default());
+        robot_cal::assemble(lengths, up, down, &corners, &self.plan).map_err(|e| e.to_string())
+    }
+
+    fn vision_frame(&mut self) -> Result<String, String> {
+        let [w, h] = self.cfg.scene.camera.resolution;
+        let mut frame = RgbImage::new(w, h);
+        self.table().capture(&mut frame)?;
+        let layout = match &self.stage {
+            Stage::Game(g) => g.position().board().clone(),
+            Stage::Bench(_) => Board::empty(),
+        };
+        lock(&self.live).put("calibration-frame", frame.clone());
+        self.vision = VisionSession {
+            frame: Some(frame),
+            layout,
+            clicks: Vec::new(),
+            candidate: None,
+        };
+        Ok("calibration frame taken: pick a class, click on its pixels, then Recompute".into())
+    }
+
+    fn vision_recompute(&mut self, automatic: bool) -> Result<String, String> {
+        let frame = self
+            .vision
+            .frame
+            .clone()
+            .ok_or("take a calibration frame first")?;
+        let settings = rig::vision_settings(&self.cfg.scene);
+        self.vision.candidate = None;
+        if !automatic {
+            // Show what the clicked colours classify as, even if the board is not found.
+            if let Ok(domains) = vision_cal::domains_from_clicks(&frame, &self.vision.clicks) {
+                let classes = Classifier::new(&domains, settings.max_distance);
+                let mut map = crate::vision::classify::ClassMap {
+                    width: frame.width(),
+                    height: frame.height(),
+                    classes: Vec::new(),
+                };
+                classes.classify_into(frame.as_raw(), &mut map.classes);
+                lock(&self.live).put("calibration-classes", map.to_image());
+            }
+        }
+        let result = if automatic {
+            vision_cal::calibrate(&frame, &self.vision.layout, settings)
+        } else {
+            vision_cal::calibrate_from_clicks(
+                &frame,
+                &self.vision.layout,
+                &self.vision.clicks,
+                settings,
+            )
+        };
+        let cal = result.map_err(|e| format!("vision calibration: {e}"))?;
+        let mut v = Vision::new(cal.clone());
+        let reading = v.analyse(&frame).map_err(|e| e.to_string())?;
+        {
+            let mut live = lock(&self.live);
+            live.put("calibration-classes", v.class_map().to_image());
+            live.put(
+                "calibration-overlay",
+                overlay::annotate(&frame, &reading, cal.frame_ratio),
+            );
+        }
+        let how = if automatic {
+            "automatically".to_string()
+        } else {
+            format!("from {} clicks", self.vision.clicks.len())
+        };
+        self.vision.candidate = Some(cal);
+        Ok(format!(
+            "vision recomputed {how}: the frame reads back as the position on the board; Save to use it"
+        ))
+    }
+
+    /// Plays one ply and reports what happened.
+    pub fn step(&mut self) {
+        let Stage::Game(g) = &mut self.stage else {
+            self.playing = false;
+            return;
+        };
+        let stepped = g.step().map(|r| r.cloned());
+        let mut notes = Vec::new();
+        for f in &g.faults()[self.faults_seen..] {
+            let level = match f.kind.as_str() {
+                "redo-your-move" => "redo",
+                _ => "fault",
+            };
+            notes.push((level, format!("ply {}: {}: {}", f.ply, f.kind, f.message)));
+        }
+        self.faults_seen = g.faults().len();
+        match stepped {
+            Ok(Some(r)) => notes.push((
+                "info",
+                format!(
+                    "ply {}: {} played {}{}",
+                    r.ply,
+                    r.by,
+                    r.san,
+                    r.placement_error_mm
+                        .map(|e| format!(" (placed within {e:.1} mm)"))
+                        .unwrap_or_default()
+                ),
+            )),
+            Ok(None) => {
+                self.playing = false;
+                let ended = g.termination().unwrap_or("").to_string();
+                let report = g.finish();
+                notes.push(match report {
+                    Ok(r) => (
+                        "info",
+                        format!(
+                            "game over: {} ({}); report in {}",
+                            r.result,
+                            ended,
+                            self.cfg.out.join("report.json").display()
+                        ),
+                    ),
+                    Err(e) => ("error", format!("game over ({ended}), but: {e}")),
+                });
+            }
+            Err(e) => {
+                self.playing = false;
+                notes.push(("error", e.to_string()));
+            }
+        }
+        for (level, m) in notes {
+            self.event(level, m);
+        }
+        self.publish();
+    }
+
+    /// Builds the state the page shows and hands it to [`Live`].
+    pub fn publish(&mut self) {
+        let servos: Vec<Value> = (0..5)
+            .map(|i| {
+                let units = self.table().commanded_units(i);
+                json!({
+                    "servo": i + 1,
+                    "units": units.round() as i32,
+                    "angle_deg": self.robot_cal.maps[i].angle_deg(units),
+                    "min_units": self.plan.min_units[i],
+                    "max_units": self.plan.max_units[i],
+                })
+            })
+            .collect();
+        let game = match &self.stage {
+            Stage::Game(g) => {
+                let pos = g.position();
+                let board: Vec<Value> = Square::ALL
+                    .iter()
+                    .map(|sq| match pos.board().piece_at(*sq) {
+                        Some(p) => json!(p.char().to_string()),
+                        None => Value::Null,
+                    })
+                    .collect();
+                let last = g.moves().last().map(|m| {
+                    json!({
+                        "from": m.from().map(|s| s.to_string()),
+                        "to": m.to().to_string(),
+                    })
+                });
+                let (white, black) = g.players();
+                json!({
+                    "fen": shakmaty::fen::Fen::from_position(pos, shakmaty::EnPassantMode::Legal).to_string(),
+                    "board": board,
+                    "turn": if pos.turn() == Color::White { "white" } else { "black" },
+                    "robot_color": if self.robot_color == Color::White { "white" } else { "black" },
+                    "robot_engine": self.robot_engine,
+                    "white": white,
+                    "black": black,
+                    "moves": g.records(),
+                    "last_move": last,
+                    "termination": g.termination(),
+                    "result": g.result(),
+                    "playing": self.playing,
+                })
+            }
+            Stage::Bench(_) => Value::Null,
+        };
+        let reach = reach_map(
+            &self.cfg.scene,
+            self.robot.candidate.as_ref().unwrap_or(&self.robot_cal),
+        );
+        let state = json!({
+            "scene": self.cfg.scene_path,
+            "stage": match self.stage { Stage::Game(_) => "game", Stage::Bench(_) => "bench" },
+            "game": game,
+            "arm": {
+                "servos": servos,
+                "fine_step_units": FINE_STEP_UNITS,
+                "coarse_step_units": COARSE_STEP_UNITS,
+            },
+            "vision": {
+                "has_frame": self.vision.frame.is_some(),
+                "samples": self.vision.clicks,
+                "candidate": self.vision.candidate.is_some(),
+                "classes": Class::ALL.iter().map(|c| json!({"class": c, "rgb": c.map_rgb()})).collect::<Vec<_>>(),
+            },
+            "robot": {
+                "lengths_mm": self.robot.lengths_mm,
+                "maps_measured": self.robot.maps.is_some(),
+                "corners": CORNERS.iter().zip(&self.robot.corners).map(|(s, u)| json!({"square": s.to_string(), "units": u})).collect::<Vec<_>>(),
+                "candidate": self.robot.candidate.is_some(),
+                "reach_of": if self.robot.candidate.is_some() { "computed calibration" } else { "calibration in use" },
+                "reach": reach,
+            },
+            "events": self.events,
+        });
+        lock(&self.live).state = state;
+    }
+}
+
+/// One square of the reach map.
+#[derive(Debug, Clone, Serialize)]
+pub struct SquareReach {
+    pub square: String,
+    pub reachable: bool,
+    /// Approach angle of the chosen pose, degrees.
+    pub gamma_deg: Option<f64>,
+    pub why: Option<String>,
+}
+
+/// Whether the arm, as a calibration knows it, reaches a pawn's grasp point
+/// on each of the 64 squares (a1, b1, …, h8).
+pub fn reach_map(scene: &Scene, cal: &RobotCalibration) -> Vec<SquareReach> {
+    let arm = cal.arm_model();
+    let z = rig::robot_layout(scene).grasp_height(shakmaty::Role::Pawn);
+    Square::ALL
+        .iter()
+        .map(|sq| {
+            let target = cal.robot_point(nominal::square_center_board(scene, *sq));
+            let r = arm.solve(target, z);
+            let units = r
+                .solution()
+                .and_then(|s| cal.units_for_joints(&s.joints_deg));
+            SquareReach {
+                square: sq.to_string(),
+                reachable: units.is_some(),
+                gamma_deg: r.solution().map(|s| s.gamma_deg),
+                why: match r {
+                    IkResult::Reachable(_) if units.is_none() => {
+                        Some("no servo units for the pose".into())
+                    }
+                    IkResult::Reachable(_) => None,
+                    IkResult::JointLimited { joint, excess_deg } => {
+                        Some(format!("joint {joint} past its limit by {excess_deg:.1}°"))
+                    }
+                    IkResult::Unreachable { distance_mm, .. } => {
+                        Some(format!("out of reach ({distance_mm:.0} mm)"))
+                    }
+                },
+            }
+        })
+        .collect()
+}
+
+/// Saves through `save`, creating the folder; errors name the file.
+fn save_toml(
+    path: &std::path::Path,
+    save: impl FnOnce(&std::path::Path) -> std::io::Result<()>,
+) -> Result<(), String> {
+    if path.as_os_str().is_empty() {
+        return Err("give a file name to save to".into());
+    }
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+    }
+    save(path).map_err(|e| format!("cannot write {}: {e}", path.display()))
+}
