@@ -8,6 +8,7 @@ let state = null;
 const shown = {};          // image name -> version on screen
 let selectedClass = "light-square";
 let activeTab = "vision-tab";
+let answered = 0;          // actions answered (tests wait on it)
 
 function showError(message) {
   const e = $("error");
@@ -26,10 +27,12 @@ async function act(action, fields = {}) {
     body = await r.json();
   } catch (err) {
     showError("the server did not answer: " + err);
+    answered++;
     return false;
   }
   showError(body.ok ? "" : body.error);
   await refresh();
+  answered++;
   return body.ok;
 }
 

@@ -8,6 +8,8 @@ use marineblue::engine::builtin::Builtin;
 use marineblue::engine::cecp::CecpEngine;
 use marineblue::engine::uci::{Transport, UciEngine};
 use marineblue::engine::{Engine, EngineError, EngineSpec, Limits, Score};
+
+use crate::support::program;
 use rand::{Rng, SeedableRng};
 use shakmaty::{fen::Fen, CastlingMode, Chess, Position};
 
@@ -309,19 +311,6 @@ fn cecp_exchange_is_exact() {
         )
         .unwrap();
     assert_eq!(r.mv.to_uci(CastlingMode::Standard).to_string(), "e7e5");
-}
-
-/// The real program, or a loud skip (a failure under CI) when it is missing.
-fn program(path: &str, package: &str) -> bool {
-    if std::path::Path::new(path).exists() {
-        return true;
-    }
-    assert!(
-        std::env::var("CI").as_deref() != Ok("true"),
-        "CI needs {path} (Debian package {package})"
-    );
-    eprintln!("\n*** SKIPPING: {path} is missing (apt-get install {package}) ***\n");
-    false
 }
 
 fn short_game(mut a: Box<dyn Engine>, mut b: Box<dyn Engine>, plies: usize) {

@@ -3,6 +3,7 @@
 mod cli;
 mod engine;
 mod game;
+mod gui;
 mod render;
 mod robix;
 mod robot;

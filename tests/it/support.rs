@@ -34,3 +34,16 @@ pub fn arm_to(world: &mut World, p_board: [f64; 2], z_mm: f64, gripper_units: f6
 pub fn arm_vertical(world: &mut World, p_board: [f64; 2], z0: f64, z1: f64, gripper_units: f64) {
     vertical(world, p_board, z0, z1, gripper_units).unwrap_or_else(|e| panic!("{e}"));
 }
+
+/// The real program, or a loud skip (a failure under CI) when it is missing.
+pub fn program(path: &str, package: &str) -> bool {
+    if std::path::Path::new(path).exists() {
+        return true;
+    }
+    assert!(
+        std::env::var("CI").as_deref() != Ok("true"),
+        "CI needs {path} (Debian package {package})"
+    );
+    eprintln!("\n*** SKIPPING: {path} is missing (apt-get install {package}) ***\n");
+    false
+}

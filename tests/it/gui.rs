@@ -1,0 +1,404 @@
+//! The GUI in a real browser: `marineblue gui` on a free port, headless
+//! Chromium driven over WebDriver (chromedriver). The test loads the page,
+//! checks the live frame and the board appear, calibrates vision by clicking
+//! colour samples on the calibration frame, calibrates the robot by jogging
+//! and training the corners (with the errors a user meets on the way), and
+//! plays one human and one robot move. Screenshots go to
+//! `target/tmp/gui-screenshots/` (the test prints the folder).
+
+use std::io::{BufRead, BufReader};
+use std::net::TcpStream;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use fantoccini::actions::{
+    InputSource, KeyAction, KeyActions, MouseActions, PointerAction, MOUSE_BUTTON_LEFT,
+};
+use fantoccini::{Client, ClientBuilder, Locator};
+use serde_json::{json, Value};
+
+use crate::support::program;
+
+const CHROMIUM: &str = "/usr/bin/chromium";
+const CHROMEDRIVER: &str = "/usr/bin/chromedriver";
+
+/// Kills a child process when the test ends, however it ends.
+struct Killed(Child);
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .expect("a free port")
+}
+
+/// Starts `marineblue gui` on a free port; returns it and the page's URL.
+fn start_gui(out: &Path) -> (Killed, String) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_marineblue"))
+        .args(["gui", "--addr", "127.0.0.1:0", "--out"])
+        .arg(out)
+        .current_dir(out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("marineblue gui starts");
+    let stdout = child.stdout.take().expect("piped stdout");
+    let guard = Killed(child);
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            if let Some(url) = line.split_whitespace().find(|w| w.starts_with("http://")) {
+                let _ = tx.send(url.to_string());
+            }
+        }
+    });
+    let url = rx
+        .recv_timeout(Duration::from_secs(120))
+        .expect("marineblue gui prints the address it serves on");
+    (guard, url)
+}
+
+fn start_chromedriver() -> (Killed, String) {
+    let port = free_port();
+    let child = Command::new(CHROMEDRIVER)
+        .arg(format!("--port={port}"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("chromedriver starts");
+    let guard = Killed(child);
+    let t0 = Instant::now();
+    while TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "chromedriver does not listen on {port}"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    (guard, format!("http://127.0.0.1:{port}"))
+}
+
+async fn browser(driver: &str, profile: &Path) -> Client {
+    let mut caps = serde_json::Map::new();
+    caps.insert("browserName".into(), json!("chrome"));
+    caps.insert(
+        "goog:chromeOptions".into(),
+        json!({
+            "binary": CHROMIUM,
+            "args": [
+                "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
+                "--disable-background-networking", "--disable-component-update",
+                "--disable-sync", "--disable-quic", "--window-size=1400,1600",
+                format!("--user-data-dir={}", profile.display()),
+            ],
+        }),
+    );
+    ClientBuilder::new(hyper_util::client::legacy::connect::HttpConnector::new())
+        .capabilities(caps)
+        .connect(driver)
+        .await
+        .expect("a Chromium session over WebDriver")
+}
+
+/// Polls a JavaScript expression until it is truthy; panics with `what`
+/// and the page's error banner after `seconds`.
+async fn wait_for(c: &Client, expr: &str, what: &str, seconds: u64) -> Value {
+    let t0 = Instant::now();
+    loop {
+        let v = c
+            .execute(&format!("return ({expr});"), vec![])
+            .await
+            .unwrap_or(Value::Null);
+        if !(v.is_null() || v == json!(false) || v == json!(0) || v == json!("")) {
+            return v;
+        }
+        if t0.elapsed() > Duration::from_secs(seconds) {
+            let banner = c
+                .execute(
+                    "return document.getElementById('error').textContent;",
+                    vec![],
+                )
+                .await
+                .unwrap_or(Value::Null);
+            panic!("timed out waiting for {what} ({expr}); error banner: {banner}");
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+}
+
+async fn click(c: &Client, css: &str) {
+    c.find(Locator::Css(css))
+        .await
+        .unwrap_or_else(|e| panic!("no element {css}: {e}"))
+        .click()
+        .await
+        .unwrap_or_else(|e| panic!("cannot click {css}: {e}"));
+}
+
+/// Clicks, then waits until the page has shown the server's answer.
+async fn act(c: &Client, css: &str) {
+    let before = c
+        .execute("return answered;", vec![])
+        .await
+        .expect("page script")
+        .as_u64()
+        .unwrap_or(0);
+    click(c, css).await;
+    wait_for(
+        c,
+        &format!("answered > {before}"),
+        &format!("an answer to {css}"),
+        120,
+    )
+    .await;
+}
+
+async fn error_banner(c: &Client) -> String {
+    c.execute(
+        "const e = document.getElementById('error'); return e.hidden ? '' : e.textContent;",
+        vec![],
+    )
+    .await
+    .expect("page script")
+    .as_str()
+    .unwrap_or_default()
+    .to_string()
+}
+
+async fn screenshot(c: &Client, dir: &Path, name: &str) {
+    let png = c.screenshot().await.expect("a screenshot");
+    std::fs::write(dir.join(name), png).expect("screenshot written");
+}
+
+/// Clicks the calibration frame at pixel (x, y) of the image (the element
+/// shows it scaled).
+async fn click_frame_pixel(c: &Client, x: f64, y: f64) {
+    let img = c
+        .find(Locator::Id("cal-frame"))
+        .await
+        .expect("calibration frame");
+    let size = c
+        .execute(
+            "const i = document.getElementById('cal-frame'); i.scrollIntoView({block: 'center'}); const b = i.getBoundingClientRect(); return [b.width, b.height, i.naturalWidth, i.naturalHeight];",
+            vec![],
+        )
+        .await
+        .expect("page script");
+    let s: Vec<f64> = serde_json::from_value(size).expect("sizes");
+    let (dx, dy) = (x * s[0] / s[2] - s[0] / 2.0, y * s[1] / s[3] - s[1] / 2.0);
+    let mouse = MouseActions::new("mouse".into())
+        .then(PointerAction::MoveToElement {
+            element: img,
+            duration: None,
+            x: dx.round(),
+            y: dy.round(),
+        })
+        .then(PointerAction::Down {
+            button: MOUSE_BUTTON_LEFT,
+        })
+        .then(PointerAction::Up {
+            button: MOUSE_BUTTON_LEFT,
+        });
+    c.perform_actions(mouse)
+        .await
+        .expect("a click on the frame");
+}
+
+/// A point of the board (files, ranks from a1's corner) in frame pixels,
+/// from the grid vision detected (bilinear between the grid's corners).
+fn board_px(grid: &[[f64; 2]], f: f64, r: f64) -> [f64; 2] {
+    let (u, v) = (f / 8.0, r / 8.0);
+    let w = [(1.0 - u) * (1.0 - v), u * (1.0 - v), u * v, (1.0 - u) * v];
+    [0, 1].map(|k| (0..4).map(|i| w[i] * grid[i][k]).sum::<f64>().floor())
+}
+
+async fn servo_units(c: &Client, servo: u32) -> i64 {
+    c.execute(
+        &format!("return +document.querySelector('td.units[data-servo=\"{servo}\"]').textContent;"),
+        vec![],
+    )
+    .await
+    .expect("page script")
+    .as_i64()
+    .expect("units are a number")
+}
+
+#[test]
+fn the_gui_in_chromium_calibrates_and_plays_a_move() {
+    if !program(CHROMIUM, "chromium") || !program(CHROMEDRIVER, "chromium-driver") {
+        return;
+    }
+    let work = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("gui-test");
+    let shots = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("gui-screenshots");
+    let _ = std::fs::remove_dir_all(&work);
+    std::fs::create_dir_all(&work).expect("work dir");
+    std::fs::create_dir_all(&shots).expect("screenshot dir");
+    let (_gui, url) = start_gui(&work);
+    let (_driver, driver_url) = start_chromedriver();
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .expect("a runtime");
+    rt.block_on(async {
+        let c = browser(&driver_url, &work.join("chromium-profile")).await;
+        c.goto(&url).await.expect("the page loads");
+
+        // The live frame, its vision layers and the board appear.
+        wait_for(&c, "document.getElementById('frame').naturalWidth > 0", "the live frame", 60).await;
+        wait_for(&c, "document.getElementById('overlay').naturalWidth > 0", "the overlay", 60).await;
+        wait_for(&c, "document.querySelectorAll('#board .piece').length === 32", "32 pieces on the board", 60).await;
+        let occupancy = wait_for(&c, "state.reading && state.reading.occupancy", "a vision reading", 60).await;
+        assert_eq!(occupancy, json!("DDDDDDDD/DDDDDDDD/8/8/8/8/LLLLLLLL/LLLLLLLL"));
+        screenshot(&c, &shots, "01-page.png").await;
+
+        // Vision calibration by clicking colour samples.
+        act(&c, "#btn-vision-recompute").await;
+        assert!(error_banner(&c).await.contains("take a calibration frame first"));
+        act(&c, "#btn-vision-frame").await;
+        wait_for(&c, "document.getElementById('cal-frame').naturalWidth > 0", "the calibration frame", 60).await;
+        let reading = wait_for(&c, "state.reading", "the reading", 10).await;
+        let grid: Vec<[f64; 2]> = serde_json::from_value(reading["grid_corners_px"].clone()).expect("grid corners");
+        let frame: Vec<[f64; 2]> = serde_json::from_value(reading["frame_corners_px"].clone()).expect("frame corners");
+        let mut clicks = vec![
+            ("light-square", board_px(&grid, 4.5, 3.5)),
+            ("light-square", board_px(&grid, 2.5, 4.5)),
+            ("dark-square", board_px(&grid, 3.5, 3.5)),
+            ("dark-square", board_px(&grid, 5.5, 4.5)),
+            ("light-piece", board_px(&grid, 4.5, 1.5)),
+            ("dark-piece", board_px(&grid, 4.5, 6.5)),
+            ("other", [12.0, 12.0]),
+        ];
+        // The dark frame: half-way between each outer corner and the grid's nearest corner.
+        for o in &frame {
+            let g = grid
+                .iter()
+                .min_by(|a, b| {
+                    let d = |p: &[f64; 2]| (p[0] - o[0]).hypot(p[1] - o[1]);
+                    d(a).total_cmp(&d(b))
+                })
+                .expect("four grid corners");
+            clicks.push(("dark-square", [((o[0] + g[0]) / 2.0).floor(), ((o[1] + g[1]) / 2.0).floor()]));
+        }
+        for (k, (class, p)) in clicks.iter().enumerate() {
+            click(&c, &format!("input[name=class][value={class}]")).await;
+            click_frame_pixel(&c, p[0], p[1]).await;
+            wait_for(&c, &format!("state.vision.samples.length === {}", k + 1), "the sample to be taken", 30).await;
+        }
+        let samples = c.execute("return state.vision.samples;", vec![]).await.expect("samples");
+        for (s, (class, p)) in samples.as_array().expect("a list").iter().zip(&clicks) {
+            assert_eq!(s["class"], json!(class));
+            // The page converts the click to frame pixels; WebDriver moves the
+            // pointer in whole CSS pixels of a scaled image (and from the
+            // element's rounded centre), so allow two frame pixels.
+            assert!((s["x"].as_f64().unwrap() - p[0]).abs() <= 2.5, "{s} vs {p:?}");
+            assert!((s["y"].as_f64().unwrap() - p[1]).abs() <= 2.5, "{s} vs {p:?}");
+        }
+        act(&c, "#btn-vision-recompute").await;
+        assert_eq!(error_banner(&c).await, "", "recompute from the clicks");
+        wait_for(&c, "state.vision.candidate", "a recomputed calibration", 30).await;
+        wait_for(&c, "document.getElementById('cal-overlay').naturalWidth > 0", "the recomputed overlay", 30).await;
+        wait_for(&c, "document.getElementById('cal-classes').naturalWidth > 0", "the clicked classification", 30).await;
+        screenshot(&c, &shots, "02-vision-calibration.png").await;
+        c.find(Locator::Id("vision-path")).await.expect("path field").clear().await.expect("cleared");
+        c.find(Locator::Id("vision-path")).await.expect("path field").send_keys("calibrations/vision.toml").await.expect("typed");
+        act(&c, "#btn-vision-save").await;
+        assert_eq!(error_banner(&c).await, "");
+        let saved = marineblue::vision::calibration::VisionCalibration::load(&work.join("calibrations/vision.toml"))
+            .expect("the saved vision calibration loads");
+        assert_eq!(saved.domains.len(), 5, "four board classes and the clicked other");
+
+        // Robot calibration.
+        click(&c, "button.tab[data-tab=robot-tab]").await;
+        let jog = "button.jog[data-servo=\"2\"][data-delta=\"5\"]";
+        act(&c, jog).await;
+        assert!(error_banner(&c).await.contains("Clear the board"), "jogging over a set-up board is refused");
+        act(&c, "#btn-robot-clear").await;
+        wait_for(&c, "state.stage === 'bench' && document.querySelectorAll('#board .piece').length === 0", "the cleared board", 30).await;
+        let u0 = servo_units(&c, 2).await;
+        act(&c, jog).await;
+        wait_for(&c, &format!("state.arm.servos[1].units === {}", u0 + 5), "servo 2 jogged by +5", 30).await;
+        assert_eq!(servo_units(&c, 2).await, u0 + 5);
+        // The teach keys: w jogs servo 2 up by the fine step, Shift+s down by the coarse one.
+        let keys = KeyActions::new("keys".into())
+            .then(KeyAction::Down { value: 'w' })
+            .then(KeyAction::Up { value: 'w' });
+        c.perform_actions(keys).await.expect("key presses");
+        wait_for(&c, &format!("state.arm.servos[1].units === {}", u0 + 10), "servo 2 jogged by the w key", 30).await;
+        act(&c, "#btn-robot-save").await;
+        assert!(error_banner(&c).await.contains("measure the segment lengths first"));
+        act(&c, "#btn-robot-lengths").await;
+        act(&c, "#btn-robot-maps").await;
+        wait_for(&c, "state.robot.maps_measured", "the angle maps", 60).await;
+        act(&c, "#btn-robot-save").await;
+        assert!(
+            error_banner(&c).await.contains("record the corner squares a1, h1, h8, a8 first"),
+            "save without corners: {}",
+            error_banner(&c).await
+        );
+        for k in 0..4 {
+            act(&c, &format!("button.go-near[data-corner=\"{k}\"]")).await;
+            act(&c, &format!("button.record[data-corner=\"{k}\"]")).await;
+            wait_for(&c, &format!("state.robot.corners[{k}].units"), "the recorded corner", 30).await;
+        }
+        // A coarse jog far past servo 1's limit is refused and the arm stays.
+        let before = servo_units(&c, 3).await;
+        for _ in 0..60 {
+            act(&c, "button.jog[data-servo=\"3\"][data-delta=\"50\"]").await;
+            if !error_banner(&c).await.is_empty() {
+                break;
+            }
+        }
+        assert!(error_banner(&c).await.contains("past its limits"), "{}", error_banner(&c).await);
+        let after = servo_units(&c, 3).await;
+        assert!(after <= 1400 && after > before, "servo 3 went from {before} to {after}");
+        act(&c, "#btn-grip-open").await;
+        act(&c, "#btn-grip-close").await;
+        act(&c, "#btn-park").await;
+        act(&c, "#btn-robot-compute").await;
+        assert_eq!(error_banner(&c).await, "");
+        wait_for(&c, "document.querySelectorAll('#reach .cell.ok').length === 64", "64 reachable squares", 30).await;
+        screenshot(&c, &shots, "03-robot-calibration.png").await;
+        c.find(Locator::Id("robot-path")).await.expect("path field").clear().await.expect("cleared");
+        c.find(Locator::Id("robot-path")).await.expect("path field").send_keys("calibrations/robot.toml").await.expect("typed");
+        act(&c, "#btn-robot-save").await;
+        assert_eq!(error_banner(&c).await, "");
+        marineblue::robot::calibration::RobotCalibration::load(&work.join("calibrations/robot.toml"))
+            .expect("the saved robot calibration loads");
+
+        // A new game with both new calibrations: the human's move, then the robot's.
+        act(&c, "#btn-new").await;
+        wait_for(&c, "state.stage === 'game' && document.querySelectorAll('#board .piece').length === 32", "pieces set up", 60).await;
+        act(&c, "#btn-step").await;
+        wait_for(&c, "document.querySelectorAll('#moves li').length === 1", "the human's move", 120).await;
+        act(&c, "#btn-step").await;
+        wait_for(&c, "document.querySelectorAll('#moves li').length === 2", "the robot's move", 120).await;
+        let game = c.execute("return state.game;", vec![]).await.expect("game state");
+        assert_eq!(game["moves"][1]["by"], json!("robot"));
+        let placed = game["moves"][1]["placement_error_mm"].as_f64().expect("placement measured");
+        assert!(placed < 5.0, "the robot placed its piece {placed} mm off centre");
+        assert!(game["last_move"]["to"].is_string());
+        let highlighted = c
+            .execute(
+                &format!(
+                    "return document.querySelector('#board rect[data-square=\"{}\"]').getAttribute('fill');",
+                    game["last_move"]["to"].as_str().unwrap_or_default()
+                ),
+                vec![],
+            )
+            .await
+            .expect("page script");
+        assert!(highlighted == json!("#cdd26a") || highlighted == json!("#aaa23a"), "last move highlighted: {highlighted}");
+        assert_eq!(error_banner(&c).await, "");
+        screenshot(&c, &shots, "04-game.png").await;
+        c.close().await.expect("the browser closes");
+    });
+    eprintln!("GUI screenshots: {}", shots.display());
+}
