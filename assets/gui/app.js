@@ -85,7 +85,11 @@ function renderGame(game) {
   }
   const over = game.termination ? `game over: ${game.result} (${game.termination})` : `${game.turn} to move`;
   $("game-status").textContent = `${game.white} – ${game.black}; ${over}${game.playing ? " · playing" : ""}`;
-  const items = game.moves.map((m) => `<li title="${m.by}${m.placement_error_mm != null ? ", placed within " + m.placement_error_mm.toFixed(1) + " mm" : ""}">${m.san}</li>`);
+  const items = game.moves.map((m) => {
+    const n = Math.ceil(m.ply / 2) + (m.ply % 2 ? ". " : "… ");
+    const placed = m.placement_error_mm != null ? `, placed within ${m.placement_error_mm.toFixed(1)} mm` : "";
+    return `<li class="${m.by}" title="${m.by}${placed}">${n}${m.san}</li>`;
+  });
   if (moves.dataset.count !== String(items.length)) {
     moves.innerHTML = items.join("");
     moves.dataset.count = String(items.length);

@@ -96,7 +96,7 @@ async fn browser(driver: &str, profile: &Path) -> Client {
             "args": [
                 "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
                 "--disable-background-networking", "--disable-component-update",
-                "--disable-sync", "--disable-quic", "--window-size=1400,1600",
+                "--disable-sync", "--disable-quic", "--window-size=1400,2000",
                 format!("--user-data-dir={}", profile.display()),
             ],
         }),
@@ -401,4 +401,90 @@ fn the_gui_in_chromium_calibrates_and_plays_a_move() {
         c.close().await.expect("the browser closes");
     });
     eprintln!("GUI screenshots: {}", shots.display());
+}
+
+/// The workbench without a browser: bad actions are refused with messages
+/// that say what to do, and nothing is changed by them.
+#[test]
+fn the_workbench_refuses_bad_actions_with_what_to_do() {
+    use marineblue::gui::workbench::{Action, Workbench, WorkbenchConfig};
+    let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("workbench-test");
+    let scene = crate::support::default_scene();
+    let mut wb = Workbench::new(WorkbenchConfig {
+        seed: scene.seed,
+        scene,
+        scene_path: "scenes/marineblue.toml".into(),
+        out: out.clone(),
+        vision: None,
+        robot: None,
+    })
+    .expect("the workbench starts");
+    let refused = |wb: &mut Workbench, a: Action| wb.act(a).expect_err("refused");
+    assert!(refused(&mut wb, Action::VisionRecompute).contains("take a calibration frame first"));
+    assert!(refused(&mut wb, Action::RobotJog { servo: 1, delta: 5 }).contains("Clear the board"));
+    assert!(refused(
+        &mut wb,
+        Action::NewGame {
+            robot_engine: "builtin".into(),
+            robot_color: "green".into()
+        }
+    )
+    .contains("expected white or black"));
+    wb.act(Action::VisionFrame).expect("a calibration frame");
+    assert!(refused(
+        &mut wb,
+        Action::VisionSample {
+            class: marineblue::vision::classify::Class::Other,
+            x: 10_000,
+            y: 3
+        }
+    )
+    .contains("outside the 640×480 frame"));
+    assert!(
+        refused(&mut wb, Action::VisionRecompute).contains("click on at least one light square")
+    );
+    assert!(refused(
+        &mut wb,
+        Action::VisionSave {
+            path: "x.toml".into()
+        }
+    )
+    .contains("recompute"));
+    wb.act(Action::RobotClearBoard).expect("board cleared");
+    assert!(refused(&mut wb, Action::Step).contains("start a new game first"));
+    assert!(refused(&mut wb, Action::RobotJog { servo: 9, delta: 5 }).contains("servos 1 to 5"));
+    assert!(refused(
+        &mut wb,
+        Action::RobotJog {
+            servo: 2,
+            delta: 100_000
+        }
+    )
+    .contains("past its limits"));
+    assert!(refused(&mut wb, Action::RobotGoNear { corner: 7 }).contains("expected 0 to 3"));
+    wb.act(Action::RobotMeasureLengths).expect("lengths");
+    wb.act(Action::RobotMeasureMaps).expect("maps");
+    wb.act(Action::RobotRecordCorner { corner: 0 })
+        .expect("a1 recorded");
+    assert!(refused(
+        &mut wb,
+        Action::RobotSave {
+            path: out.join("r.toml").display().to_string()
+        }
+    )
+    .contains("record the corner squares h1, h8, a8 first"));
+    assert!(!out.join("r.toml").exists(), "nothing saved");
+    // The actions JSON the page sends parses; a wrong one names the problem.
+    let a: Action =
+        serde_json::from_str(r#"{"action":"robot-jog","servo":2,"delta":-5}"#).expect("parses");
+    assert_eq!(
+        a,
+        Action::RobotJog {
+            servo: 2,
+            delta: -5
+        }
+    );
+    let e = serde_json::from_str::<Action>(r#"{"action":"robot-jog","servo":2}"#)
+        .expect_err("incomplete");
+    assert!(e.to_string().contains("delta"), "{e}");
 }
