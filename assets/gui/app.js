@@ -197,7 +197,7 @@ async function refresh() {
 
 function on(id, f) { $(id).addEventListener("click", f); }
 
-on("btn-new", () => act("new-game", { robot_engine: $("engine").value, robot_color: $("robot-color").value }));
+on("btn-new", () => act("new-game", { robot_engine: $("engine").value, robot_color: $("robot-color").value, human: $("human").value }));
 on("btn-play", () => act("play"));
 on("btn-pause", () => act("pause"));
 on("btn-step", () => act("step"));

@@ -77,6 +77,11 @@ pub fn run(addr: SocketAddr, cfg: WorkbenchConfig) -> anyhow::Result<()> {
             .await
             .with_context(|| format!("cannot listen on {addr} (in use? try --addr 127.0.0.1:0)"))?;
         let local = listener.local_addr()?;
+        if !local.ip().is_loopback() {
+            eprintln!(
+                "warning: serving on {local}, not localhost: anyone who reaches it can drive the twin and make it write calibration files"
+            );
+        }
         println!("marineblue gui: open http://{local}/");
         axum::serve(listener, app)
             .await

@@ -56,6 +56,10 @@ pub enum Action {
         robot_engine: String,
         /// `white` or `black`.
         robot_color: String,
+        /// The simulated person: `engine:SPEC`, `random` or `pgn:FILE[#N]`
+        /// (default `engine:builtin:depth=2`).
+        #[serde(default)]
+        human: Option<String>,
     },
     Play,
     Pause,
@@ -270,6 +274,7 @@ pub struct Workbench {
     playing: bool,
     robot_engine: String,
     robot_color: Color,
+    human: String,
     faults_seen: usize,
     events: Vec<Event>,
     seq: u64,
@@ -283,9 +288,13 @@ pub enum StartError {
     Rig(#[from] rig::RigError),
     #[error(transparent)]
     Robot(#[from] robot_cal::RobotCalibrationError),
-    #[error(transparent)]
-    Game(#[from] crate::game::GameError),
+    /// The first game could not be set up (an engine that cannot start, an unwritable out dir).
+    #[error("{0}")]
+    Setup(String),
 }
+
+/// The simulated person of a new game unless the page says otherwise.
+pub const DEFAULT_HUMAN: &str = "engine:builtin:depth=2";
 
 fn lock(live: &Mutex<Live>) -> std::sync::MutexGuard<'_, Live> {
     // A panic while holding the lock leaves images, never broken invariants.
@@ -330,6 +339,7 @@ impl Workbench {
             playing: false,
             robot_engine: "builtin".into(),
             robot_color: Color::Black,
+            human: DEFAULT_HUMAN.into(),
             faults_seen: 0,
             events: Vec::new(),
             seq: 0,
@@ -339,7 +349,8 @@ impl Workbench {
         for e in events {
             wb.event("info", e.to_string());
         }
-        wb.new_game("builtin", Color::Black)?;
+        wb.new_game("builtin", Color::Black, DEFAULT_HUMAN)
+            .map_err(StartError::Setup)?;
         wb.publish();
         Ok(wb)
     }
@@ -383,31 +394,33 @@ impl Workbench {
         }
     }
 
-    fn new_game(&mut self, engine: &str, color: Color) -> Result<(), StartError> {
-        let spec: EngineSpec = engine.parse().map_err(crate::game::GameError::from)?;
+    fn new_game(&mut self, engine: &str, color: Color, human: &str) -> Result<(), String> {
+        let spec: EngineSpec = engine
+            .parse()
+            .map_err(|e: crate::engine::EngineError| format!("robot engine: {e}"))?;
+        let human_spec: HumanSpec = human.parse()?;
         let mut cfg = GameConfig::new(self.cfg.scene.clone(), self.cfg.out.clone());
         cfg.scene_path = self.cfg.scene_path.clone();
         cfg.seed = self.cfg.seed;
         cfg.robot_engine = spec;
         cfg.robot_color = color;
-        cfg.human = HumanSpec::Engine(EngineSpec::Builtin(crate::engine::Limits {
-            depth: Some(2),
-            ..crate::engine::Limits::default()
-        }));
+        cfg.human = human_spec;
         cfg.max_plies = MAX_PLIES;
-        let table = crate::game::twin_table(&cfg)?;
+        let table = crate::game::twin_table(&cfg).map_err(|e| e.to_string())?;
         let mut game = Game::new(
             cfg,
             Box::new(table),
             self.vision_cal.clone(),
             self.robot_cal.clone(),
             0.0,
-        )?;
+        )
+        .map_err(|e| e.to_string())?;
         let live = self.live.clone();
         game.set_frame_observer(Box::new(move |f| lock(&live).show_frame(f)));
         self.stage = Stage::Game(Box::new(game));
         self.robot_engine = engine.to_string();
         self.robot_color = color;
+        self.human = human.to_string();
         self.playing = false;
         self.faults_seen = 0;
         self.look();
@@ -431,6 +444,7 @@ impl Workbench {
             Action::NewGame {
                 robot_engine,
                 robot_color,
+                human,
             } => {
                 let color = match robot_color.as_str() {
                     "white" => Color::White,
@@ -439,10 +453,13 @@ impl Workbench {
                         return Err(format!("robot colour {other:?}: expected white or black"))
                     }
                 };
-                self.new_game(&robot_engine, color)
+                let human = human
+                    .filter(|h| !h.trim().is_empty())
+                    .unwrap_or_else(|| DEFAULT_HUMAN.into());
+                self.new_game(robot_engine.trim(), color, human.trim())
                     .map_err(|e| format!("new game: {e}"))?;
                 Ok(format!(
-                    "new game: the robot ({robot_engine}) plays {robot_color}"
+                    "new game: the robot ({robot_engine}) plays {robot_color} against {human}"
                 ))
             }
             Action::Play => {
@@ -904,6 +921,7 @@ impl Workbench {
                     "turn": if pos.turn() == Color::White { "white" } else { "black" },
                     "robot_color": if self.robot_color == Color::White { "white" } else { "black" },
                     "robot_engine": self.robot_engine,
+                    "human": self.human,
                     "white": white,
                     "black": black,
                     "moves": g.records(),

@@ -426,7 +426,8 @@ fn the_workbench_refuses_bad_actions_with_what_to_do() {
         &mut wb,
         Action::NewGame {
             robot_engine: "builtin".into(),
-            robot_color: "green".into()
+            robot_color: "green".into(),
+            human: None,
         }
     )
     .contains("expected white or black"));
