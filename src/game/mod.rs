@@ -660,6 +660,18 @@ impl Game {
         Ok(self.records.last())
     }
 
+    /// Stages a hovering hand at `at_mm` when `planned` names this ply
+    /// (ply, seconds); returns whether it did.
+    fn hover_at(&mut self, planned: Option<(usize, f64)>, ply: usize, at_mm: [f64; 3]) -> bool {
+        match planned {
+            Some((p, seconds)) if p == ply => self
+                .lp
+                .table
+                .inject(&self.pos, table::Injection::Hover { at_mm, seconds }),
+            _ => false,
+        }
+    }
+
     fn fault(&mut self, ply: usize, kind: &str, message: String, recovered: bool) {
         self.faults.push(Fault {
             ply,
@@ -679,18 +691,8 @@ impl Game {
             },
             None => self.script[self.moves.len()],
         };
-        if let Some((intrude_ply, seconds)) = self.cfg.intrude {
-            if intrude_ply == ply {
-                // Fault injection: a hand reaches over the human's side of the board.
-                self.lp.table.inject(
-                    &self.pos,
-                    table::Injection::Hover {
-                        at_mm: [75.0, 45.0, 70.0],
-                        seconds,
-                    },
-                );
-            }
-        }
+        // Fault injection: a hand reaches over the human's side of the board.
+        self.hover_at(self.cfg.intrude, ply, [75.0, 45.0, 70.0]);
         let cal = self.arm.commands.calibration.clone();
         let (played, paused_s) = {
             let mut d = safety::GuardedDriver::new(&mut self.lp, &cal);
@@ -933,18 +935,9 @@ impl Game {
             self.fault(ply, "hand", message, false);
             return None;
         }
-        if let Some((linger_ply, seconds)) = self.cfg.linger {
-            if linger_ply == ply {
-                // Fault injection: the hand comes back over the board and stays.
-                self.lp.table.inject(
-                    &self.pos,
-                    table::Injection::Hover {
-                        at_mm: [120.0, 120.0, 70.0],
-                        seconds,
-                    },
-                );
-                self.lp.table.wait(1.0);
-            }
+        // Fault injection: the hand comes back over the board and stays.
+        if self.hover_at(self.cfg.linger, ply, [120.0, 120.0, 70.0]) {
+            self.lp.table.wait(1.0);
         }
         self.lp.table.settle();
         let declared = mv.promotion().unwrap_or(Role::Queen);

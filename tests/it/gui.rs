@@ -161,6 +161,13 @@ async fn act(c: &Client, css: &str) {
     .await;
 }
 
+/// Replaces the text of the input with id `id`.
+async fn type_into(c: &Client, id: &str, text: &str) {
+    let field = c.find(Locator::Id(id)).await.expect("the input field");
+    field.clear().await.expect("cleared");
+    field.send_keys(text).await.expect("typed");
+}
+
 async fn error_banner(c: &Client) -> String {
     c.execute(
         "const e = document.getElementById('error'); return e.hidden ? '' : e.textContent;",
@@ -307,8 +314,7 @@ fn the_gui_in_chromium_calibrates_and_plays_a_move() {
         wait_for(&c, "document.getElementById('cal-overlay').naturalWidth > 0", "the recomputed overlay", 30).await;
         wait_for(&c, "document.getElementById('cal-classes').naturalWidth > 0", "the clicked classification", 30).await;
         screenshot(&c, &shots, "02-vision-calibration.png").await;
-        c.find(Locator::Id("vision-path")).await.expect("path field").clear().await.expect("cleared");
-        c.find(Locator::Id("vision-path")).await.expect("path field").send_keys("calibrations/vision.toml").await.expect("typed");
+        type_into(&c, "vision-path", "calibrations/vision.toml").await;
         act(&c, "#btn-vision-save").await;
         assert_eq!(error_banner(&c).await, "");
         let saved = marineblue::vision::calibration::VisionCalibration::load(&work.join("calibrations/vision.toml"))
@@ -366,8 +372,7 @@ fn the_gui_in_chromium_calibrates_and_plays_a_move() {
         assert_eq!(error_banner(&c).await, "");
         wait_for(&c, "document.querySelectorAll('#reach .cell.ok').length === 64", "64 reachable squares", 30).await;
         screenshot(&c, &shots, "03-robot-calibration.png").await;
-        c.find(Locator::Id("robot-path")).await.expect("path field").clear().await.expect("cleared");
-        c.find(Locator::Id("robot-path")).await.expect("path field").send_keys("calibrations/robot.toml").await.expect("typed");
+        type_into(&c, "robot-path", "calibrations/robot.toml").await;
         act(&c, "#btn-robot-save").await;
         assert_eq!(error_banner(&c).await, "");
         marineblue::robot::calibration::RobotCalibration::load(&work.join("calibrations/robot.toml"))
