@@ -140,10 +140,55 @@ impl RobotCalibration {
             path: p.clone(),
             source,
         })?;
-        toml::from_str(&text).map_err(|e| RobotCalibrationError::Parse {
-            path: p,
-            message: e.to_string(),
-        })
+        let cal: RobotCalibration =
+            toml::from_str(&text).map_err(|e| RobotCalibrationError::Parse {
+                path: p.clone(),
+                message: e.to_string(),
+            })?;
+        cal.check()
+            .map_err(|message| RobotCalibrationError::Parse { path: p, message })?;
+        Ok(cal)
+    }
+
+    /// What the file format cannot say: one entry per servo, sensible
+    /// lengths and limits, finite maps. The message names the field.
+    fn check(&self) -> Result<(), String> {
+        for (field, n) in [
+            ("maps", self.maps.len()),
+            ("maps_down", self.maps_down.len()),
+            ("min_units", self.min_units.len()),
+            ("max_units", self.max_units.len()),
+        ] {
+            if n != 5 {
+                return Err(format!("{field}: needs one entry per servo (5), has {n}"));
+            }
+        }
+        for (i, l) in self.lengths_mm.iter().enumerate() {
+            if !(l.is_finite() && *l > 0.0) {
+                return Err(format!(
+                    "lengths_mm[{i}]: must be a positive length, got {l}"
+                ));
+            }
+        }
+        for i in 0..5 {
+            if self.min_units[i] >= self.max_units[i] {
+                return Err(format!(
+                    "min_units[{i}] / max_units[{i}]: {} is not below {}",
+                    self.min_units[i], self.max_units[i]
+                ));
+            }
+            for (field, m) in [("maps", &self.maps[i]), ("maps_down", &self.maps_down[i])] {
+                if !m.coefficients.iter().all(|c| c.is_finite()) || m.coefficients[1] == 0.0 {
+                    return Err(format!(
+                        "{field}[{i}].coefficients: not a usable map (finite, with a non-zero slope)"
+                    ));
+                }
+            }
+        }
+        if !self.robot_from_board.iter().all(|v| v.is_finite()) {
+            return Err("robot_from_board: must be finite".into());
+        }
+        Ok(())
     }
 
     /// Writes it as TOML.
@@ -337,6 +382,35 @@ pub fn fit_affine(src: &[[f64; 2]; 4], dst: &[[f64; 2]; 4]) -> [f64; 6] {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_calibration_file_short_of_a_servo_is_refused_by_field() {
+        let map = ServoMap {
+            coefficients: [0.0, 80.0, 0.0, 0.0],
+            rms_deg: 0.0,
+        };
+        let cal = RobotCalibration {
+            lengths_mm: [130.0, 145.0, 30.0, 80.0, 30.0],
+            plane_height_mm: 90.0,
+            maps: vec![map; 4],
+            maps_down: vec![map; 5],
+            min_units: vec![-1400; 5],
+            max_units: vec![1400; 5],
+            corners_mm: [[0.0; 2]; 4],
+            robot_from_board: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+            park_units: [0; 5],
+            approach_units: 40,
+        };
+        let path = std::env::temp_dir().join(format!("mb-short-{}.toml", std::process::id()));
+        cal.save(&path).unwrap();
+        let e = RobotCalibration::load(&path).unwrap_err().to_string();
+        let _ = std::fs::remove_file(&path);
+        assert!(
+            e.contains("maps: needs one entry per servo (5), has 4"),
+            "{e}"
+        );
+        assert!(e.contains(&path.display().to_string()), "{e}");
+    }
 
     #[test]
     fn cubic_fit_recovers_a_cubic_and_inverts() {
