@@ -8,6 +8,7 @@
 
 use std::io::{BufRead, BufReader};
 use std::net::TcpStream;
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -23,11 +24,19 @@ use crate::support::program;
 const CHROMIUM: &str = "/usr/bin/chromium";
 const CHROMEDRIVER: &str = "/usr/bin/chromedriver";
 
-/// Kills a child process when the test ends, however it ends.
+/// Kills a child process, and every process of its process group (the
+/// browser chromedriver started), when the test ends, however it ends.
 struct Killed(Child);
 
 impl Drop for Killed {
     fn drop(&mut self) {
+        if let Ok(pgid) = i32::try_from(self.0.id()) {
+            // SAFETY: kill(2) with a negative pid signals that process group;
+            // the group is the child's own (process_group(0) at spawn).
+            unsafe {
+                libc::kill(-pgid, libc::SIGKILL);
+            }
+        }
         let _ = self.0.kill();
         let _ = self.0.wait();
     }
@@ -43,6 +52,7 @@ fn free_port() -> u16 {
 /// Starts `marineblue gui` on a free port; returns it and the page's URL.
 fn start_gui(out: &Path) -> (Killed, String) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_marineblue"))
+        .process_group(0)
         .args(["gui", "--addr", "127.0.0.1:0", "--out"])
         .arg(out)
         .current_dir(out)
@@ -70,6 +80,7 @@ fn start_chromedriver() -> (Killed, String) {
     let port = free_port();
     let child = Command::new(CHROMEDRIVER)
         .arg(format!("--port={port}"))
+        .process_group(0)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
@@ -256,156 +267,315 @@ fn the_gui_in_chromium_calibrates_and_plays_a_move() {
         .expect("a runtime");
     rt.block_on(async {
         let c = browser(&driver_url, &work.join("chromium-profile")).await;
-        c.goto(&url).await.expect("the page loads");
-
-        // The live frame, its vision layers and the board appear.
-        wait_for(&c, "document.getElementById('frame').naturalWidth > 0", "the live frame", 60).await;
-        wait_for(&c, "document.getElementById('overlay').naturalWidth > 0", "the overlay", 60).await;
-        wait_for(&c, "document.querySelectorAll('#board .piece').length === 32", "32 pieces on the board", 60).await;
-        let occupancy = wait_for(&c, "state.reading && state.reading.occupancy", "a vision reading", 60).await;
-        assert_eq!(occupancy, json!("DDDDDDDD/DDDDDDDD/8/8/8/8/LLLLLLLL/LLLLLLLL"));
-        screenshot(&c, &shots, "01-page.png").await;
-
-        // Vision calibration by clicking colour samples.
-        act(&c, "#btn-vision-recompute").await;
-        assert!(error_banner(&c).await.contains("take a calibration frame first"));
-        act(&c, "#btn-vision-frame").await;
-        wait_for(&c, "document.getElementById('cal-frame').naturalWidth > 0", "the calibration frame", 60).await;
-        let reading = wait_for(&c, "state.reading", "the reading", 10).await;
-        let grid: Vec<[f64; 2]> = serde_json::from_value(reading["grid_corners_px"].clone()).expect("grid corners");
-        let frame: Vec<[f64; 2]> = serde_json::from_value(reading["frame_corners_px"].clone()).expect("frame corners");
-        let mut clicks = vec![
-            ("light-square", board_px(&grid, 4.5, 3.5)),
-            ("light-square", board_px(&grid, 2.5, 4.5)),
-            ("dark-square", board_px(&grid, 3.5, 3.5)),
-            ("dark-square", board_px(&grid, 5.5, 4.5)),
-            ("light-piece", board_px(&grid, 4.5, 1.5)),
-            ("dark-piece", board_px(&grid, 4.5, 6.5)),
-            ("other", [12.0, 12.0]),
-        ];
-        // The dark frame: half-way between each outer corner and the grid's nearest corner.
-        for o in &frame {
-            let g = grid
-                .iter()
-                .min_by(|a, b| {
-                    let d = |p: &[f64; 2]| (p[0] - o[0]).hypot(p[1] - o[1]);
-                    d(a).total_cmp(&d(b))
-                })
-                .expect("four grid corners");
-            clicks.push(("dark-square", [((o[0] + g[0]) / 2.0).floor(), ((o[1] + g[1]) / 2.0).floor()]));
-        }
-        for (k, (class, p)) in clicks.iter().enumerate() {
-            click(&c, &format!("input[name=class][value={class}]")).await;
-            click_frame_pixel(&c, p[0], p[1]).await;
-            wait_for(&c, &format!("state.vision.samples.length === {}", k + 1), "the sample to be taken", 30).await;
-        }
-        let samples = c.execute("return state.vision.samples;", vec![]).await.expect("samples");
-        for (s, (class, p)) in samples.as_array().expect("a list").iter().zip(&clicks) {
-            assert_eq!(s["class"], json!(class));
-            // The page converts the click to frame pixels; WebDriver moves the
-            // pointer in whole CSS pixels of a scaled image (and from the
-            // element's rounded centre), so allow two frame pixels.
-            assert!((s["x"].as_f64().unwrap() - p[0]).abs() <= 2.5, "{s} vs {p:?}");
-            assert!((s["y"].as_f64().unwrap() - p[1]).abs() <= 2.5, "{s} vs {p:?}");
-        }
-        act(&c, "#btn-vision-recompute").await;
-        assert_eq!(error_banner(&c).await, "", "recompute from the clicks");
-        wait_for(&c, "state.vision.candidate", "a recomputed calibration", 30).await;
-        wait_for(&c, "document.getElementById('cal-overlay').naturalWidth > 0", "the recomputed overlay", 30).await;
-        wait_for(&c, "document.getElementById('cal-classes').naturalWidth > 0", "the clicked classification", 30).await;
-        screenshot(&c, &shots, "02-vision-calibration.png").await;
-        type_into(&c, "vision-path", "calibrations/vision.toml").await;
-        act(&c, "#btn-vision-save").await;
-        assert_eq!(error_banner(&c).await, "");
-        let saved = marineblue::vision::calibration::VisionCalibration::load(&work.join("calibrations/vision.toml"))
-            .expect("the saved vision calibration loads");
-        assert_eq!(saved.domains.len(), 5, "four board classes and the clicked other");
-
-        // Robot calibration.
-        click(&c, "button.tab[data-tab=robot-tab]").await;
-        let jog = "button.jog[data-servo=\"2\"][data-delta=\"5\"]";
-        act(&c, jog).await;
-        assert!(error_banner(&c).await.contains("Clear the board"), "jogging over a set-up board is refused");
-        act(&c, "#btn-robot-clear").await;
-        wait_for(&c, "state.stage === 'bench' && document.querySelectorAll('#board .piece').length === 0", "the cleared board", 30).await;
-        let u0 = servo_units(&c, 2).await;
-        act(&c, jog).await;
-        wait_for(&c, &format!("state.arm.servos[1].units === {}", u0 + 5), "servo 2 jogged by +5", 30).await;
-        assert_eq!(servo_units(&c, 2).await, u0 + 5);
-        // The teach keys: w jogs servo 2 up by the fine step, Shift+s down by the coarse one.
-        let keys = KeyActions::new("keys".into())
-            .then(KeyAction::Down { value: 'w' })
-            .then(KeyAction::Up { value: 'w' });
-        c.perform_actions(keys).await.expect("key presses");
-        wait_for(&c, &format!("state.arm.servos[1].units === {}", u0 + 10), "servo 2 jogged by the w key", 30).await;
-        act(&c, "#btn-robot-save").await;
-        assert!(error_banner(&c).await.contains("measure the segment lengths first"));
-        act(&c, "#btn-robot-lengths").await;
-        act(&c, "#btn-robot-maps").await;
-        wait_for(&c, "state.robot.maps_measured", "the angle maps", 60).await;
-        act(&c, "#btn-robot-save").await;
-        assert!(
-            error_banner(&c).await.contains("record the corner squares a1, h1, h8, a8 first"),
-            "save without corners: {}",
-            error_banner(&c).await
-        );
-        for k in 0..4 {
-            act(&c, &format!("button.go-near[data-corner=\"{k}\"]")).await;
-            act(&c, &format!("button.record[data-corner=\"{k}\"]")).await;
-            wait_for(&c, &format!("state.robot.corners[{k}].units"), "the recorded corner", 30).await;
-        }
-        // A coarse jog far past servo 1's limit is refused and the arm stays.
-        let before = servo_units(&c, 3).await;
-        for _ in 0..60 {
-            act(&c, "button.jog[data-servo=\"3\"][data-delta=\"50\"]").await;
-            if !error_banner(&c).await.is_empty() {
-                break;
+        // The walk-through runs as a task so that the browser session is
+        // closed even when an assertion fails in it.
+        let walk = tokio::spawn(walk_through(c.clone(), url, work, shots.clone())).await;
+        let _ = c.close().await;
+        if let Err(e) = walk {
+            if e.is_panic() {
+                std::panic::resume_unwind(e.into_panic());
             }
+            panic!("the walk-through did not finish: {e}");
         }
-        assert!(error_banner(&c).await.contains("past its limits"), "{}", error_banner(&c).await);
-        let after = servo_units(&c, 3).await;
-        assert!(after <= 1400 && after > before, "servo 3 went from {before} to {after}");
-        act(&c, "#btn-grip-open").await;
-        act(&c, "#btn-grip-close").await;
-        act(&c, "#btn-park").await;
-        act(&c, "#btn-robot-compute").await;
-        assert_eq!(error_banner(&c).await, "");
-        wait_for(&c, "document.querySelectorAll('#reach .cell.ok').length === 64", "64 reachable squares", 30).await;
-        screenshot(&c, &shots, "03-robot-calibration.png").await;
-        type_into(&c, "robot-path", "calibrations/robot.toml").await;
-        act(&c, "#btn-robot-save").await;
-        assert_eq!(error_banner(&c).await, "");
-        marineblue::robot::calibration::RobotCalibration::load(&work.join("calibrations/robot.toml"))
-            .expect("the saved robot calibration loads");
-
-        // A new game with both new calibrations: the human's move, then the robot's.
-        act(&c, "#btn-new").await;
-        wait_for(&c, "state.stage === 'game' && document.querySelectorAll('#board .piece').length === 32", "pieces set up", 60).await;
-        act(&c, "#btn-step").await;
-        wait_for(&c, "document.querySelectorAll('#moves li').length === 1", "the human's move", 120).await;
-        act(&c, "#btn-step").await;
-        wait_for(&c, "document.querySelectorAll('#moves li').length === 2", "the robot's move", 120).await;
-        let game = c.execute("return state.game;", vec![]).await.expect("game state");
-        assert_eq!(game["moves"][1]["by"], json!("robot"));
-        let placed = game["moves"][1]["placement_error_mm"].as_f64().expect("placement measured");
-        assert!(placed < 5.0, "the robot placed its piece {placed} mm off centre");
-        assert!(game["last_move"]["to"].is_string());
-        let highlighted = c
-            .execute(
-                &format!(
-                    "return document.querySelector('#board rect[data-square=\"{}\"]').getAttribute('fill');",
-                    game["last_move"]["to"].as_str().unwrap_or_default()
-                ),
-                vec![],
-            )
-            .await
-            .expect("page script");
-        assert!(highlighted == json!("#cdd26a") || highlighted == json!("#aaa23a"), "last move highlighted: {highlighted}");
-        assert_eq!(error_banner(&c).await, "");
-        screenshot(&c, &shots, "04-game.png").await;
-        c.close().await.expect("the browser closes");
     });
     eprintln!("GUI screenshots: {}", shots.display());
+}
+
+/// What a user does in the page, checked step by step.
+async fn walk_through(c: Client, url: String, work: PathBuf, shots: PathBuf) {
+    c.goto(&url).await.expect("the page loads");
+
+    // The live frame, its vision layers and the board appear.
+    wait_for(
+        &c,
+        "document.getElementById('frame').naturalWidth > 0",
+        "the live frame",
+        60,
+    )
+    .await;
+    wait_for(
+        &c,
+        "document.getElementById('overlay').naturalWidth > 0",
+        "the overlay",
+        60,
+    )
+    .await;
+    wait_for(
+        &c,
+        "document.querySelectorAll('#board .piece').length === 32",
+        "32 pieces on the board",
+        60,
+    )
+    .await;
+    let occupancy = wait_for(
+        &c,
+        "state.reading && state.reading.occupancy",
+        "a vision reading",
+        60,
+    )
+    .await;
+    assert_eq!(
+        occupancy,
+        json!("DDDDDDDD/DDDDDDDD/8/8/8/8/LLLLLLLL/LLLLLLLL")
+    );
+    screenshot(&c, &shots, "01-page.png").await;
+
+    // Vision calibration by clicking colour samples.
+    act(&c, "#btn-vision-recompute").await;
+    assert!(error_banner(&c)
+        .await
+        .contains("take a calibration frame first"));
+    act(&c, "#btn-vision-frame").await;
+    wait_for(
+        &c,
+        "document.getElementById('cal-frame').naturalWidth > 0",
+        "the calibration frame",
+        60,
+    )
+    .await;
+    let reading = wait_for(&c, "state.reading", "the reading", 10).await;
+    let grid: Vec<[f64; 2]> =
+        serde_json::from_value(reading["grid_corners_px"].clone()).expect("grid corners");
+    let frame: Vec<[f64; 2]> =
+        serde_json::from_value(reading["frame_corners_px"].clone()).expect("frame corners");
+    let mut clicks = vec![
+        ("light-square", board_px(&grid, 4.5, 3.5)),
+        ("light-square", board_px(&grid, 2.5, 4.5)),
+        ("dark-square", board_px(&grid, 3.5, 3.5)),
+        ("dark-square", board_px(&grid, 5.5, 4.5)),
+        ("light-piece", board_px(&grid, 4.5, 1.5)),
+        ("dark-piece", board_px(&grid, 4.5, 6.5)),
+        ("other", [12.0, 12.0]),
+    ];
+    // The dark frame: half-way between each outer corner and the grid's nearest corner.
+    for o in &frame {
+        let g = grid
+            .iter()
+            .min_by(|a, b| {
+                let d = |p: &[f64; 2]| (p[0] - o[0]).hypot(p[1] - o[1]);
+                d(a).total_cmp(&d(b))
+            })
+            .expect("four grid corners");
+        clicks.push((
+            "dark-square",
+            [((o[0] + g[0]) / 2.0).floor(), ((o[1] + g[1]) / 2.0).floor()],
+        ));
+    }
+    for (k, (class, p)) in clicks.iter().enumerate() {
+        click(&c, &format!("input[name=class][value={class}]")).await;
+        click_frame_pixel(&c, p[0], p[1]).await;
+        wait_for(
+            &c,
+            &format!("state.vision.samples.length === {}", k + 1),
+            "the sample to be taken",
+            30,
+        )
+        .await;
+    }
+    let samples = c
+        .execute("return state.vision.samples;", vec![])
+        .await
+        .expect("samples");
+    for (s, (class, p)) in samples.as_array().expect("a list").iter().zip(&clicks) {
+        assert_eq!(s["class"], json!(class));
+        // The page converts the click to frame pixels; WebDriver moves the
+        // pointer in whole CSS pixels of a scaled image (and from the
+        // element's rounded centre), so allow two frame pixels.
+        assert!(
+            (s["x"].as_f64().unwrap() - p[0]).abs() <= 2.5,
+            "{s} vs {p:?}"
+        );
+        assert!(
+            (s["y"].as_f64().unwrap() - p[1]).abs() <= 2.5,
+            "{s} vs {p:?}"
+        );
+    }
+    act(&c, "#btn-vision-recompute").await;
+    assert_eq!(error_banner(&c).await, "", "recompute from the clicks");
+    wait_for(&c, "state.vision.candidate", "a recomputed calibration", 30).await;
+    wait_for(
+        &c,
+        "document.getElementById('cal-overlay').naturalWidth > 0",
+        "the recomputed overlay",
+        30,
+    )
+    .await;
+    wait_for(
+        &c,
+        "document.getElementById('cal-classes').naturalWidth > 0",
+        "the clicked classification",
+        30,
+    )
+    .await;
+    screenshot(&c, &shots, "02-vision-calibration.png").await;
+    type_into(&c, "vision-path", "calibrations/vision.toml").await;
+    act(&c, "#btn-vision-save").await;
+    assert_eq!(error_banner(&c).await, "");
+    let saved = marineblue::vision::calibration::VisionCalibration::load(
+        &work.join("calibrations/vision.toml"),
+    )
+    .expect("the saved vision calibration loads");
+    assert_eq!(
+        saved.domains.len(),
+        5,
+        "four board classes and the clicked other"
+    );
+
+    // Robot calibration.
+    click(&c, "button.tab[data-tab=robot-tab]").await;
+    let jog = "button.jog[data-servo=\"2\"][data-delta=\"5\"]";
+    act(&c, jog).await;
+    assert!(
+        error_banner(&c).await.contains("Clear the board"),
+        "jogging over a set-up board is refused"
+    );
+    act(&c, "#btn-robot-clear").await;
+    wait_for(
+        &c,
+        "state.stage === 'bench' && document.querySelectorAll('#board .piece').length === 0",
+        "the cleared board",
+        30,
+    )
+    .await;
+    let u0 = servo_units(&c, 2).await;
+    act(&c, jog).await;
+    wait_for(
+        &c,
+        &format!("state.arm.servos[1].units === {}", u0 + 5),
+        "servo 2 jogged by +5",
+        30,
+    )
+    .await;
+    assert_eq!(servo_units(&c, 2).await, u0 + 5);
+    // The teach keys: w jogs servo 2 up by the fine step, Shift+s down by the coarse one.
+    let keys = KeyActions::new("keys".into())
+        .then(KeyAction::Down { value: 'w' })
+        .then(KeyAction::Up { value: 'w' });
+    c.perform_actions(keys).await.expect("key presses");
+    wait_for(
+        &c,
+        &format!("state.arm.servos[1].units === {}", u0 + 10),
+        "servo 2 jogged by the w key",
+        30,
+    )
+    .await;
+    act(&c, "#btn-robot-save").await;
+    assert!(error_banner(&c)
+        .await
+        .contains("measure the segment lengths first"));
+    act(&c, "#btn-robot-lengths").await;
+    act(&c, "#btn-robot-maps").await;
+    wait_for(&c, "state.robot.maps_measured", "the angle maps", 60).await;
+    act(&c, "#btn-robot-save").await;
+    assert!(
+        error_banner(&c)
+            .await
+            .contains("record the corner squares a1, h1, h8, a8 first"),
+        "save without corners: {}",
+        error_banner(&c).await
+    );
+    for k in 0..4 {
+        act(&c, &format!("button.go-near[data-corner=\"{k}\"]")).await;
+        act(&c, &format!("button.record[data-corner=\"{k}\"]")).await;
+        wait_for(
+            &c,
+            &format!("state.robot.corners[{k}].units"),
+            "the recorded corner",
+            30,
+        )
+        .await;
+    }
+    // A coarse jog far past servo 1's limit is refused and the arm stays.
+    let before = servo_units(&c, 3).await;
+    for _ in 0..60 {
+        act(&c, "button.jog[data-servo=\"3\"][data-delta=\"50\"]").await;
+        if !error_banner(&c).await.is_empty() {
+            break;
+        }
+    }
+    assert!(
+        error_banner(&c).await.contains("past its limits"),
+        "{}",
+        error_banner(&c).await
+    );
+    let after = servo_units(&c, 3).await;
+    assert!(
+        after <= 1400 && after > before,
+        "servo 3 went from {before} to {after}"
+    );
+    act(&c, "#btn-grip-open").await;
+    act(&c, "#btn-grip-close").await;
+    act(&c, "#btn-park").await;
+    act(&c, "#btn-robot-compute").await;
+    assert_eq!(error_banner(&c).await, "");
+    wait_for(
+        &c,
+        "document.querySelectorAll('#reach .cell.ok').length === 64",
+        "64 reachable squares",
+        30,
+    )
+    .await;
+    screenshot(&c, &shots, "03-robot-calibration.png").await;
+    type_into(&c, "robot-path", "calibrations/robot.toml").await;
+    act(&c, "#btn-robot-save").await;
+    assert_eq!(error_banner(&c).await, "");
+    marineblue::robot::calibration::RobotCalibration::load(&work.join("calibrations/robot.toml"))
+        .expect("the saved robot calibration loads");
+
+    // A new game with both new calibrations: the human's move, then the robot's.
+    act(&c, "#btn-new").await;
+    wait_for(
+        &c,
+        "state.stage === 'game' && document.querySelectorAll('#board .piece').length === 32",
+        "pieces set up",
+        60,
+    )
+    .await;
+    act(&c, "#btn-step").await;
+    wait_for(
+        &c,
+        "document.querySelectorAll('#moves li').length === 1",
+        "the human's move",
+        120,
+    )
+    .await;
+    act(&c, "#btn-step").await;
+    wait_for(
+        &c,
+        "document.querySelectorAll('#moves li').length === 2",
+        "the robot's move",
+        120,
+    )
+    .await;
+    let game = c
+        .execute("return state.game;", vec![])
+        .await
+        .expect("game state");
+    assert_eq!(game["moves"][1]["by"], json!("robot"));
+    let placed = game["moves"][1]["placement_error_mm"]
+        .as_f64()
+        .expect("placement measured");
+    assert!(
+        placed < 5.0,
+        "the robot placed its piece {placed} mm off centre"
+    );
+    assert!(game["last_move"]["to"].is_string());
+    let highlighted = c
+        .execute(
+            &format!(
+                "return document.querySelector('#board rect[data-square=\"{}\"]').getAttribute('fill');",
+                game["last_move"]["to"].as_str().unwrap_or_default()
+            ),
+            vec![],
+        )
+        .await
+        .expect("page script");
+    assert!(
+        highlighted == json!("#cdd26a") || highlighted == json!("#aaa23a"),
+        "last move highlighted: {highlighted}"
+    );
+    assert_eq!(error_banner(&c).await, "");
+    screenshot(&c, &shots, "04-game.png").await;
 }
 
 /// The workbench without a browser: bad actions are refused with messages
