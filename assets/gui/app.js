@@ -107,6 +107,10 @@ function renderArm(arm) {
   });
   const html = rows.join("");
   if (body.dataset.html !== html) { body.innerHTML = html; body.dataset.html = html; }
+  const g = arm.grasp_point;
+  $("grasp").textContent = !g ? "" : g.square
+    ? `Grasp point, as the calibration in use sees it: over ${g.square}, ${g.from_centre_mm.map((v) => (v >= 0 ? "+" : "") + v.toFixed(1)).join(", ")} mm from its centre, ${g.board_mm[2].toFixed(0)} mm high`
+    : `Grasp point, as the calibration in use sees it: off the board at (${g.board_mm.map((v) => v.toFixed(0)).join(", ")}) mm`;
 }
 
 function renderEvents(events) {

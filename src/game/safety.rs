@@ -11,8 +11,6 @@
 //! Motion already issued finishes (the controller cannot be stopped mid-move);
 //! the command layer's moves are short, so a pause takes effect within a step.
 
-use nalgebra::{Matrix3, Vector3};
-
 use crate::robot::calibration::RobotCalibration;
 use crate::robot::driver::{DriverError, ServoDriver};
 
@@ -61,13 +59,7 @@ impl<'a> GuardedDriver<'a> {
         let p1 = [l1 * h1.cos(), l1 * h1.sin()];
         let p2 = [p1[0] + l2 * h2.cos(), p1[1] + l2 * h2.sin()];
         let p3 = [p2[0] + l3 * h3.cos(), p2[1] + l3 * h3.sin()];
-        let m = cal.robot_from_board;
-        let a = Matrix3::new(m[0], m[1], m[2], m[3], m[4], m[5], 0.0, 0.0, 1.0);
-        let inv = a.try_inverse().unwrap_or_else(Matrix3::identity);
-        let board = |p: [f64; 2]| {
-            let v = inv * Vector3::new(p[0], p[1], 1.0);
-            [v.x, v.y]
-        };
+        let board = |p: [f64; 2]| cal.board_point(p).unwrap_or(p);
         let mut samples = Vec::with_capacity(64);
         for (s, e) in [([0.0, 0.0], p1), (p1, p2), (p2, p3)] {
             for k in 0..=16 {
@@ -112,7 +104,7 @@ impl<'a> GuardedDriver<'a> {
         let t0 = now;
         while !self.clear() {
             if self.lp.table.now_s() - t0 > CLEAR_TIMEOUT_S {
-                return Err(DriverError::Timeout {
+                return Err(DriverError::Blocked {
                     seconds: CLEAR_TIMEOUT_S,
                 });
             }

@@ -821,9 +821,24 @@ impl Workbench {
         } else {
             format!("from {} clicks", self.vision.clicks.len())
         };
+        // How close the frame came to looking occluded: the share of
+        // unclassified pixels on the worst square, against the limit.
+        let (worst, at) = (0..64)
+            .map(|i| (reading.evidence[i / 8][i % 8].other, i))
+            .fold((0.0, 0), |a, b| if b.0 > a.0 { b } else { a });
+        let at = Square::new(at as u32);
+        let limit = cal.occluded_square_share;
+        let advice = if worst > limit / 2.0 {
+            ": close to the limit, click more samples of what that square shows"
+        } else {
+            ""
+        };
         self.vision.candidate = Some(cal);
         Ok(format!(
-            "vision recomputed {how}: the frame reads back as the position on the board; Save to use it"
+            "vision recomputed {how}: the frame reads back as the position on the board; \
+             at most {:.0} % of a square's pixels are unclassified ({at}; {:.0} % would read as a hand){advice}; Save to use it",
+            worst * 100.0,
+            limit * 100.0
         ))
     }
 
@@ -898,6 +913,17 @@ impl Workbench {
                 })
             })
             .collect();
+        let units: [f64; 4] = std::array::from_fn(|i| self.table().commanded_units(i));
+        let grasp = self.robot_cal.grasp_point_of_units(units).map(|p| {
+            let sq_mm = self.cfg.scene.board.square_mm;
+            let (f, r) = ((p[0] / sq_mm).floor(), (p[1] / sq_mm).floor());
+            let over = (0.0..8.0).contains(&f) && (0.0..8.0).contains(&r);
+            json!({
+                "board_mm": p,
+                "square": over.then(|| Square::from_coords(shakmaty::File::new(f as u32), shakmaty::Rank::new(r as u32)).to_string()),
+                "from_centre_mm": over.then(|| [p[0] - (f + 0.5) * sq_mm, p[1] - (r + 0.5) * sq_mm]),
+            })
+        });
         let game = match &self.stage {
             Stage::Game(g) => {
                 let pos = g.position();
@@ -943,6 +969,7 @@ impl Workbench {
             "game": game,
             "arm": {
                 "servos": servos,
+                "grasp_point": grasp,
                 "fine_step_units": FINE_STEP_UNITS,
                 "coarse_step_units": COARSE_STEP_UNITS,
             },

@@ -262,6 +262,27 @@ impl RobotCalibration {
             m[3] * board_mm[0] + m[4] * board_mm[1] + m[5],
         ]
     }
+
+    /// The inverse of [`RobotCalibration::robot_point`]: a robot-frame point
+    /// in the board's frame, mm (`None` for a degenerate board map).
+    pub fn board_point(&self, robot_mm: [f64; 2]) -> Option<[f64; 2]> {
+        let m = self.robot_from_board;
+        let det = m[0] * m[4] - m[1] * m[3];
+        if det.abs() < 1e-12 || !det.is_finite() {
+            return None;
+        }
+        let (x, y) = (robot_mm[0] - m[2], robot_mm[1] - m[5]);
+        Some([(m[4] * x - m[1] * y) / det, (-m[3] * x + m[0] * y) / det])
+    }
+
+    /// Where robot control believes the grasp point is for servo units
+    /// (servos 1–4, the up maps): board frame x, y and height, mm.
+    pub fn grasp_point_of_units(&self, units: [f64; 4]) -> Option<[f64; 3]> {
+        let joints: [f64; 4] = std::array::from_fn(|i| self.maps[i].angle_deg(units[i]));
+        let p = self.arm_model().forward(joints);
+        let b = self.board_point([p[0], p[1]])?;
+        Some([b[0], b[1], p[2]])
+    }
 }
 
 /// Inputs of a calibration run that are not measurements.
@@ -384,15 +405,25 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_calibration_file_short_of_a_servo_is_refused_by_field() {
+    fn board_point_inverts_robot_point() {
+        let mut cal = sample_calibration();
+        cal.robot_from_board = [0.6, -0.8, 120.0, 0.8, 0.6, -40.0];
+        let b = [37.5, 201.0];
+        let back = cal.board_point(cal.robot_point(b)).unwrap();
+        assert!((back[0] - b[0]).abs() < 1e-9 && (back[1] - b[1]).abs() < 1e-9);
+        cal.robot_from_board = [1.0, 2.0, 0.0, 2.0, 4.0, 0.0];
+        assert_eq!(cal.board_point([1.0, 1.0]), None);
+    }
+
+    fn sample_calibration() -> RobotCalibration {
         let map = ServoMap {
             coefficients: [0.0, 80.0, 0.0, 0.0],
             rms_deg: 0.0,
         };
-        let cal = RobotCalibration {
+        RobotCalibration {
             lengths_mm: [130.0, 145.0, 30.0, 80.0, 30.0],
             plane_height_mm: 90.0,
-            maps: vec![map; 4],
+            maps: vec![map; 5],
             maps_down: vec![map; 5],
             min_units: vec![-1400; 5],
             max_units: vec![1400; 5],
@@ -400,7 +431,13 @@ mod tests {
             robot_from_board: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0],
             park_units: [0; 5],
             approach_units: 40,
-        };
+        }
+    }
+
+    #[test]
+    fn a_calibration_file_short_of_a_servo_is_refused_by_field() {
+        let mut cal = sample_calibration();
+        cal.maps.pop();
         let path = std::env::temp_dir().join(format!("mb-short-{}.toml", std::process::id()));
         cal.save(&path).unwrap();
         let e = RobotCalibration::load(&path).unwrap_err().to_string();

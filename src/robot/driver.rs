@@ -14,6 +14,11 @@ pub enum DriverError {
     Refused { command: String, message: String },
     #[error("motion did not finish within {seconds} s")]
     Timeout { seconds: f64 },
+    /// The guarded port held the next command back for too long.
+    #[error(
+        "something stayed over the board for {seconds} s: the arm stopped before its next command"
+    )]
+    Blocked { seconds: f64 },
 }
 
 /// A Robix controller as robot control sees it.

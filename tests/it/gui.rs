@@ -345,6 +345,13 @@ async fn walk_through(c: Client, url: String, work: PathBuf, shots: PathBuf) {
         ("dark-square", board_px(&grid, 5.5, 4.5)),
         ("light-piece", board_px(&grid, 4.5, 1.5)),
         ("dark-piece", board_px(&grid, 4.5, 6.5)),
+        // The kings' shaded sides, which the camera sees beside their tops.
+        ("light-piece", board_px(&grid, 4.35, 0.72)),
+        ("light-piece", board_px(&grid, 4.5, 0.72)),
+        ("light-piece", board_px(&grid, 4.65, 0.72)),
+        ("dark-piece", board_px(&grid, 4.35, 7.28)),
+        ("dark-piece", board_px(&grid, 4.5, 7.28)),
+        ("dark-piece", board_px(&grid, 4.65, 7.28)),
         ("other", [12.0, 12.0]),
     ];
     // The dark frame: half-way between each outer corner and the grid's nearest corner.
@@ -392,6 +399,22 @@ async fn walk_through(c: Client, url: String, work: PathBuf, shots: PathBuf) {
     }
     act(&c, "#btn-vision-recompute").await;
     assert_eq!(error_banner(&c).await, "", "recompute from the clicks");
+    let told = c
+        .execute(
+            "return state.events[state.events.length - 1].message;",
+            vec![],
+        )
+        .await
+        .expect("page script");
+    let told = told.as_str().unwrap_or_default();
+    assert!(
+        told.starts_with("vision recomputed from 17 clicks"),
+        "{told}"
+    );
+    assert!(
+        !told.contains("close to the limit"),
+        "a robust calibration: {told}"
+    );
     wait_for(&c, "state.vision.candidate", "a recomputed calibration", 30).await;
     wait_for(
         &c,
@@ -552,6 +575,18 @@ async fn walk_through(c: Client, url: String, work: PathBuf, shots: PathBuf) {
         .await
         .expect("game state");
     assert_eq!(game["moves"][1]["by"], json!("robot"));
+    let faults = c
+        .execute(
+            "return state.events.filter(e => e.level === 'fault').map(e => e.message);",
+            vec![],
+        )
+        .await
+        .expect("page script");
+    assert_eq!(
+        faults,
+        json!([]),
+        "the game with the clicked calibration had faults"
+    );
     let placed = game["moves"][1]["placement_error_mm"]
         .as_f64()
         .expect("placement measured");
