@@ -281,8 +281,9 @@ const READ_INTERVAL_S: f64 = 0.2;
 /// Longest the loop waits for a stable, unoccluded reading, seconds of sim time.
 const READ_TIMEOUT_S: f64 = 20.0;
 
-/// Sees every frame a game takes.
-pub type FrameObserver = Box<dyn FnMut(&image::RgbImage) + Send>;
+/// Sees every frame a game takes, with the controller's telemetry at that
+/// moment (the set-point last sent to each of servos 1–5, units).
+pub type FrameObserver = Box<dyn FnMut(&image::RgbImage, [f64; 5]) + Send>;
 
 pub(crate) struct Loop {
     timing: WallBreakdown,
@@ -307,7 +308,8 @@ impl Loop {
         self.timing.render_s += t.elapsed().as_secs_f64();
         if captured.is_ok() {
             if let Some(see) = self.observer.as_mut() {
-                see(&self.frame);
+                let units = std::array::from_fn(|i| self.table.commanded_units(i));
+                see(&self.frame, units);
             }
         }
         captured

@@ -134,6 +134,10 @@ pub struct Live {
     png: Vec<(&'static str, u64, Arc<Vec<u8>>)>,
     /// What vision made of the last live frame.
     reading: Value,
+    /// Telemetry taken with the last live frame during a ply, and the up
+    /// maps that turn it into angles (the calibration in use).
+    units: Option<[f64; 5]>,
+    maps: Vec<crate::robot::calibration::ServoMap>,
     state: Value,
     version: u64,
 }
@@ -145,9 +149,17 @@ impl Live {
             images: Vec::new(),
             png: Vec::new(),
             reading: Value::Null,
+            units: None,
+            maps: Vec::new(),
             state: Value::Null,
             version: 0,
         }
+    }
+
+    /// The servos' set-points seen with a live frame (during a ply, when the
+    /// worker cannot publish): they update the arm's state on the page.
+    pub fn show_units(&mut self, units: [f64; 5]) {
+        self.units = Some(units);
     }
 
     fn put(&mut self, name: &'static str, img: RgbImage) {
@@ -222,6 +234,17 @@ impl Live {
                 .collect();
             m.insert("images".into(), Value::Object(images));
             m.insert("reading".into(), self.reading.clone());
+            if let (Some(units), Some(Value::Array(servos))) = (
+                self.units,
+                m.get_mut("arm").and_then(|a| a.get_mut("servos")),
+            ) {
+                for (i, servo) in servos.iter_mut().enumerate().take(5) {
+                    servo["units"] = json!(units[i].round() as i32);
+                    if let Some(map) = self.maps.get(i) {
+                        servo["angle_deg"] = json!(map.angle_deg(units[i]));
+                    }
+                }
+            }
         }
         s
     }
@@ -416,7 +439,11 @@ impl Workbench {
         )
         .map_err(|e| e.to_string())?;
         let live = self.live.clone();
-        game.set_frame_observer(Box::new(move |f| lock(&live).show_frame(f)));
+        game.set_frame_observer(Box::new(move |f, units| {
+            let mut live = lock(&live);
+            live.show_frame(f);
+            live.show_units(units);
+        }));
         self.stage = Stage::Game(Box::new(game));
         self.robot_engine = engine.to_string();
         self.robot_color = color;
@@ -989,7 +1016,11 @@ impl Workbench {
             },
             "events": self.events,
         });
-        lock(&self.live).state = state;
+        let mut live = lock(&self.live);
+        live.state = state;
+        // The state is current again: telemetry from frames comes after it.
+        live.units = None;
+        live.maps = self.robot_cal.maps.clone();
     }
 }
 
