@@ -26,7 +26,7 @@ use shakmaty::{Board, Color, Position, Square};
 
 use crate::engine::EngineSpec;
 use crate::game::table::{Table, TwinTable};
-use crate::game::{Game, GameConfig, HumanSpec};
+use crate::game::{Game, GameConfig};
 use crate::render::Camera;
 use crate::rig;
 use crate::robot::calibration::{
@@ -347,14 +347,19 @@ impl Workbench {
             }
         };
         let live = Arc::new(Mutex::new(Live::new(Vision::new(vision_cal.clone()))));
-        let plan = rig::robot_plan(scene);
-        let empty = TwinTable::new(
-            World::new(scene, &Board::empty(), cfg.seed),
-            Camera::new(scene, cfg.seed).map_err(rig::RigError::from)?,
-        );
+        let game = game_for(
+            &cfg,
+            &vision_cal,
+            &robot_cal,
+            &live,
+            "builtin",
+            Color::Black,
+            DEFAULT_HUMAN,
+        )
+        .map_err(StartError::Setup)?;
         let mut wb = Workbench {
-            plan,
-            stage: Stage::Bench(Box::new(empty)),
+            plan: rig::robot_plan(&cfg.scene),
+            stage: Stage::Game(Box::new(game)),
             vision_cal,
             robot_cal,
             vision: VisionSession::default(),
@@ -372,8 +377,7 @@ impl Workbench {
         for e in events {
             wb.event("info", e.to_string());
         }
-        wb.new_game("builtin", Color::Black, DEFAULT_HUMAN)
-            .map_err(StartError::Setup)?;
+        wb.look();
         wb.publish();
         Ok(wb)
     }
@@ -418,32 +422,15 @@ impl Workbench {
     }
 
     fn new_game(&mut self, engine: &str, color: Color, human: &str) -> Result<(), String> {
-        let spec: EngineSpec = engine
-            .parse()
-            .map_err(|e: crate::engine::EngineError| format!("robot engine: {e}"))?;
-        let human_spec: HumanSpec = human.parse()?;
-        let mut cfg = GameConfig::new(self.cfg.scene.clone(), self.cfg.out.clone());
-        cfg.scene_path = self.cfg.scene_path.clone();
-        cfg.seed = self.cfg.seed;
-        cfg.robot_engine = spec;
-        cfg.robot_color = color;
-        cfg.human = human_spec;
-        cfg.max_plies = MAX_PLIES;
-        let table = crate::game::twin_table(&cfg).map_err(|e| e.to_string())?;
-        let mut game = Game::new(
-            cfg,
-            Box::new(table),
-            self.vision_cal.clone(),
-            self.robot_cal.clone(),
-            0.0,
-        )
-        .map_err(|e| e.to_string())?;
-        let live = self.live.clone();
-        game.set_frame_observer(Box::new(move |f, units| {
-            let mut live = lock(&live);
-            live.show_frame(f);
-            live.show_units(units);
-        }));
+        let game = game_for(
+            &self.cfg,
+            &self.vision_cal,
+            &self.robot_cal,
+            &self.live,
+            engine,
+            color,
+            human,
+        )?;
         self.stage = Stage::Game(Box::new(game));
         self.robot_engine = engine.to_string();
         self.robot_color = color;
@@ -626,13 +613,11 @@ impl Workbench {
             }
             Action::RobotMeasureLengths => {
                 self.bench()?;
-                let bench = self
+                let l = self
                     .table()
                     .calibration_bench()
-                    .ok_or("this table has no ruler")?;
-                let mut bench = bench;
-                let l = bench.measure_lengths();
-                drop(bench);
+                    .ok_or("this table has no ruler")?
+                    .measure_lengths();
                 self.robot.lengths_mm = Some(l);
                 self.robot.candidate = None;
                 Ok(format!(
@@ -1022,6 +1007,38 @@ impl Workbench {
         live.units = None;
         live.maps = self.robot_cal.maps.clone();
     }
+}
+
+/// A new game on a freshly set-up twin table, its frames shown live.
+fn game_for(
+    wb: &WorkbenchConfig,
+    vision: &VisionCalibration,
+    robot: &RobotCalibration,
+    live: &Arc<Mutex<Live>>,
+    engine: &str,
+    color: Color,
+    human: &str,
+) -> Result<Game, String> {
+    let spec: EngineSpec = engine
+        .parse()
+        .map_err(|e: crate::engine::EngineError| format!("robot engine: {e}"))?;
+    let mut cfg = GameConfig::new(wb.scene.clone(), wb.out.clone());
+    cfg.scene_path = wb.scene_path.clone();
+    cfg.seed = wb.seed;
+    cfg.robot_engine = spec;
+    cfg.robot_color = color;
+    cfg.human = human.parse()?;
+    cfg.max_plies = MAX_PLIES;
+    let table = crate::game::twin_table(&cfg).map_err(|e| e.to_string())?;
+    let mut game = Game::new(cfg, Box::new(table), vision.clone(), robot.clone(), 0.0)
+        .map_err(|e| e.to_string())?;
+    let live = live.clone();
+    game.set_frame_observer(Box::new(move |f, units| {
+        let mut live = lock(&live);
+        live.show_frame(f);
+        live.show_units(units);
+    }));
+    Ok(game)
 }
 
 /// One square of the reach map.
