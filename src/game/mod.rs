@@ -24,7 +24,7 @@ use crate::scene::Scene;
 use crate::sim::World;
 use crate::vision::board::Occupancy;
 use crate::vision::position::{self, Debounce, Inference};
-use crate::vision::Vision;
+use crate::vision::{Reading, Vision, VisionError};
 
 /// Who the simulated human is.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -281,9 +281,19 @@ const READ_INTERVAL_S: f64 = 0.2;
 /// Longest the loop waits for a stable, unoccluded reading, seconds of sim time.
 const READ_TIMEOUT_S: f64 = 20.0;
 
-/// Sees every frame a game takes, with the controller's telemetry at that
-/// moment (the set-point last sent to each of servos 1–5, units).
-pub type FrameObserver = Box<dyn FnMut(&image::RgbImage, [f64; 5]) + Send>;
+/// A frame the game took, as the game read it.
+pub struct Seen<'a> {
+    pub frame: &'a image::RgbImage,
+    pub reading: Result<&'a Reading, &'a VisionError>,
+    /// The classification map of the frame.
+    pub classes: &'a crate::vision::classify::ClassMap,
+    /// Controller telemetry at that moment: the set-point last sent to each
+    /// of servos 1–5, units.
+    pub commanded_units: [f64; 5],
+}
+
+/// Sees every frame a game takes (and reads).
+pub type FrameObserver = Box<dyn FnMut(&Seen<'_>) + Send>;
 
 pub(crate) struct Loop {
     timing: WallBreakdown,
@@ -301,18 +311,24 @@ pub(crate) struct Loop {
 }
 
 impl Loop {
-    /// Takes a frame into `self.frame` (timed, shown to the observer).
-    fn capture(&mut self) -> Result<(), String> {
+    /// Takes a frame into `self.frame` and reads it (both timed); the
+    /// observer sees the frame with that reading.
+    fn look(&mut self) -> Result<Result<Reading, VisionError>, String> {
         let t = Instant::now();
-        let captured = self.table.capture(&mut self.frame);
+        self.table.capture(&mut self.frame)?;
         self.timing.render_s += t.elapsed().as_secs_f64();
-        if captured.is_ok() {
-            if let Some(see) = self.observer.as_mut() {
-                let units = std::array::from_fn(|i| self.table.commanded_units(i));
-                see(&self.frame, units);
-            }
+        let t = Instant::now();
+        let reading = self.vision.analyse(&self.frame);
+        self.timing.vision_s += t.elapsed().as_secs_f64();
+        if let Some(see) = self.observer.as_mut() {
+            see(&Seen {
+                frame: &self.frame,
+                reading: reading.as_ref(),
+                classes: self.vision.class_map(),
+                commanded_units: std::array::from_fn(|i| self.table.commanded_units(i)),
+            });
         }
-        captured
+        Ok(reading)
     }
 
     /// Takes frames until `debounce` accepts an unoccluded reading.
@@ -320,7 +336,7 @@ impl Loop {
         self.debounce.reset();
         let t0 = self.table.now_s();
         loop {
-            self.capture()?;
+            let reading = self.look()?;
             if self.save_frames {
                 let p = self
                     .out
@@ -328,12 +344,10 @@ impl Loop {
                 let _ = self.frame.save(p);
                 self.frames_saved += 1;
             }
-            let t = Instant::now();
-            let reading = match self.vision.analyse(&self.frame) {
+            let reading = match reading {
                 Ok(r) if !r.occluded => Some(r.occupancy),
                 _ => None,
             };
-            self.timing.vision_s += t.elapsed().as_secs_f64();
             if let Some(o) = self.debounce.feed(reading) {
                 return Ok(o);
             }

@@ -81,12 +81,9 @@ impl<'a> GuardedDriver<'a> {
 
     /// Whether the board is clear of intruders now (takes a frame).
     fn clear(&mut self) -> bool {
-        if self.lp.capture().is_err() {
+        let Ok(analysed) = self.lp.look() else {
             return true;
-        }
-        let t = std::time::Instant::now();
-        let analysed = self.lp.vision.analyse(&self.lp.frame);
-        self.lp.timing.vision_s += t.elapsed().as_secs_f64();
+        };
         let Ok(reading) = analysed else {
             // No board found: something large covers the frame.
             return false;

@@ -128,7 +128,8 @@ pub struct Event {
 /// What the worker publishes for the server: the latest images (live frame
 /// and its vision layers, the calibration frame and its layers) and the state.
 pub struct Live {
-    /// Reads the live frames for the overlay (same calibration as the game's).
+    /// Reads the frames the workbench takes itself (a game hands its frames
+    /// over already read); same calibration as the game's.
     vision: Vision,
     images: Vec<(&'static str, u64, RgbImage)>,
     png: Vec<(&'static str, u64, Arc<Vec<u8>>)>,
@@ -156,12 +157,6 @@ impl Live {
         }
     }
 
-    /// The servos' set-points seen with a live frame (during a ply, when the
-    /// worker cannot publish): they update the arm's state on the page.
-    pub fn show_units(&mut self, units: [f64; 5]) {
-        self.units = Some(units);
-    }
-
     fn put(&mut self, name: &'static str, img: RgbImage) {
         self.version += 1;
         let v = self.version;
@@ -174,10 +169,29 @@ impl Live {
         }
     }
 
-    /// A new live frame: stored with its classification map (the paper's
-    /// Figure 3) and the detected grid and occupancy (Figure 4).
+    /// A new live frame, read with the workbench's own vision: stored with
+    /// its classification map (the paper's Figure 3) and the detected grid
+    /// and occupancy (Figure 4).
     pub fn show_frame(&mut self, frame: &RgbImage) {
-        match self.vision.analyse(frame) {
+        let reading = self.vision.analyse(frame);
+        let classes = self.vision.class_map().to_image();
+        self.show_read(frame, reading.as_ref(), classes);
+    }
+
+    /// A frame a game took, as the game read it (not read again), with the
+    /// controller's telemetry of that moment.
+    pub fn show_seen(&mut self, seen: &crate::game::Seen<'_>) {
+        self.show_read(seen.frame, seen.reading, seen.classes.to_image());
+        self.units = Some(seen.commanded_units);
+    }
+
+    fn show_read(
+        &mut self,
+        frame: &RgbImage,
+        reading: Result<&crate::vision::Reading, &crate::vision::VisionError>,
+        classes: RgbImage,
+    ) {
+        match reading {
             Ok(r) => {
                 let corners: Vec<[f64; 2]> = r.corners.iter().map(|p| [p.x, p.y]).collect();
                 let grid: Vec<[f64; 2]> = [[0.0, 0.0], [8.0, 0.0], [8.0, 8.0], [0.0, 8.0]]
@@ -191,7 +205,7 @@ impl Live {
                     "occupancy": r.occupancy.field(),
                     "occluded": r.occluded,
                 });
-                let annotated = overlay::annotate(frame, &r, self.vision.calibration.frame_ratio);
+                let annotated = overlay::annotate(frame, r, self.vision.calibration.frame_ratio);
                 self.put("overlay", annotated);
             }
             Err(e) => {
@@ -199,7 +213,6 @@ impl Live {
                 self.put("overlay", frame.clone());
             }
         }
-        let classes = self.vision.class_map().to_image();
         self.put("classes", classes);
         self.put("frame", frame.clone());
     }
@@ -1033,11 +1046,7 @@ fn game_for(
     let mut game = Game::new(cfg, Box::new(table), vision.clone(), robot.clone(), 0.0)
         .map_err(|e| e.to_string())?;
     let live = live.clone();
-    game.set_frame_observer(Box::new(move |f, units| {
-        let mut live = lock(&live);
-        live.show_frame(f);
-        live.show_units(units);
-    }));
+    game.set_frame_observer(Box::new(move |seen| lock(&live).show_seen(seen)));
     Ok(game)
 }
 
