@@ -15,6 +15,7 @@
 
 pub mod bench;
 pub mod engine;
+pub mod files;
 pub mod game;
 pub mod gui;
 pub mod pgn;

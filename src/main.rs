@@ -213,6 +213,12 @@ enum Command {
         /// Start with this robot calibration (else calibrate in the twin).
         #[arg(long)]
         robot: Option<PathBuf>,
+        /// Engine programs the page may start (uci:/cecp: specs); none by default.
+        #[arg(long = "engine-allow", num_args = 1.., value_name = "PATH")]
+        engine_allow: Vec<PathBuf>,
+        /// PGN files the page may name for the simulated person (pgn: specs).
+        #[arg(long = "pgn-allow", num_args = 1.., value_name = "PATH")]
+        pgn_allow: Vec<PathBuf>,
     },
     /// Benchmark figures.
     Bench {
@@ -317,8 +323,11 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             let (out, resume) = match resume {
                 Some(dir) => {
                     let path = dir.join("game.pgn");
-                    let text = std::fs::read_to_string(&path)
-                        .with_context(|| format!("--resume: cannot read {}", path.display()))?;
+                    let text = marineblue::files::read_text_bounded(
+                        &path,
+                        marineblue::files::MAX_PGN_BYTES,
+                    )
+                    .with_context(|| format!("--resume: cannot read {}", path.display()))?;
                     let g = marineblue::pgn::parse(&text)
                         .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?
                         .into_iter()
@@ -370,7 +379,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         } => {
             let scene_path = scene.display().to_string();
             let scene = load_scene(&scene)?;
-            let text = std::fs::read_to_string(&pgn)
+            let text = marineblue::files::read_text_bounded(&pgn, marineblue::files::MAX_PGN_BYTES)
                 .with_context(|| format!("cannot read {}", pgn.display()))?;
             let games = marineblue::pgn::parse(&text)
                 .map_err(|e| anyhow::anyhow!("{}: {e}", pgn.display()))?;
@@ -568,9 +577,14 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             out,
             vision,
             robot,
+            engine_allow,
+            pgn_allow,
         } => {
             let sc = load_scene(&scene)?;
+            let allowed = marineblue::gui::workbench::Allowed::new(&engine_allow, &pgn_allow)
+                .map_err(anyhow::Error::msg)?;
             let cfg = marineblue::gui::workbench::WorkbenchConfig {
+                allowed,
                 seed: seed.unwrap_or(sc.seed),
                 scene: sc,
                 scene_path: scene.display().to_string(),
@@ -870,7 +884,7 @@ fn robix_command(
 ) -> anyhow::Result<ExitCode> {
     use marineblue::robot::driver::{PrintDriver, ServoDriver};
     use marineblue::robot::robix::{Dialect, Interpreter};
-    let text = std::fs::read_to_string(&script)
+    let text = marineblue::files::read_text_bounded(&script, marineblue::files::MAX_CONFIG_BYTES)
         .with_context(|| format!("cannot read {}", script.display()))?;
     let dialect = match dialect.as_str() {
         "lpt" => Dialect::Lpt,

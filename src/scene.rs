@@ -527,10 +527,12 @@ impl Scene {
     /// Unreadable file, TOML syntax, unknown or mistyped field (named with its
     /// path), or a cyclic `base` chain.
     pub fn load_unvalidated(path: &Path) -> Result<Scene, SceneError> {
-        let text = std::fs::read_to_string(path).map_err(|source| SceneError::Read {
-            path: path.to_owned(),
-            source,
-        })?;
+        let text = crate::files::read_text_bounded(path, crate::files::MAX_CONFIG_BYTES).map_err(
+            |source| SceneError::Read {
+                path: path.to_owned(),
+                source,
+            },
+        )?;
         Scene::from_toml_str(&text, path)
     }
 
@@ -1031,10 +1033,11 @@ fn resolve_base(
             base: base_path,
         });
     }
-    let base_text = std::fs::read_to_string(&base_path).map_err(|source| SceneError::Read {
-        path: base_path.clone(),
-        source,
-    })?;
+    let base_text = crate::files::read_text_bounded(&base_path, crate::files::MAX_CONFIG_BYTES)
+        .map_err(|source| SceneError::Read {
+            path: base_path.clone(),
+            source,
+        })?;
     let base_value: toml::Table = toml::from_str(&base_text).map_err(|e| SceneError::Parse {
         path: base_path.clone(),
         message: e.to_string(),

@@ -54,8 +54,11 @@ impl std::str::FromStr for HumanSpec {
                 ),
                 None => (spec, 1),
             };
-            let text = std::fs::read_to_string(file)
-                .map_err(|e| format!("human {s:?}: cannot read {file}: {e}"))?;
+            let text = crate::files::read_text_bounded(
+                std::path::Path::new(file),
+                crate::files::MAX_PGN_BYTES,
+            )
+            .map_err(|e| format!("human {s:?}: cannot read {file}: {e}"))?;
             let games = crate::pgn::parse(&text).map_err(|e| format!("{file}: {e}"))?;
             let g = games
                 .get(n.wrapping_sub(1))

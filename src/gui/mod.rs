@@ -11,7 +11,13 @@
 //!   `calibration-classes`, `calibration-overlay` (PNG)
 //! - `POST /api/action` one [`workbench::Action`] as JSON; answers
 //!   `{"ok": true, "message": …}` or, with status 400, `{"ok": false, "error": …}`
+//!
+//! Every request passes [`guard::Access`] first: the Host and Origin of the
+//! page itself, JSON actions only, and a per-run token beyond loopback.
+//! Saves go only into the out folder under plain names; engine programs
+//! only from the `--engine-allow` list (see [`workbench::Allowed`]).
 
+pub mod guard;
 pub mod workbench;
 
 use std::net::SocketAddr;
@@ -20,7 +26,7 @@ use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
 
 use anyhow::Context;
-use axum::extract::{Path, State};
+use axum::extract::{DefaultBodyLimit, Path, State};
 use axum::http::{header, StatusCode};
 use axum::response::{Html, IntoResponse, Response};
 use axum::routing::{get, post};
@@ -32,6 +38,9 @@ use workbench::{Action, Live, Workbench, WorkbenchConfig};
 const INDEX_HTML: &str = include_str!("../../assets/gui/index.html");
 const APP_JS: &str = include_str!("../../assets/gui/app.js");
 const STYLE_CSS: &str = include_str!("../../assets/gui/style.css");
+
+/// The largest action body served (an action is a few hundred bytes).
+const MAX_ACTION_BYTES: usize = 16 * 1024;
 
 type Reply = tokio::sync::oneshot::Sender<Result<String, String>>;
 
@@ -77,12 +86,23 @@ pub fn run(addr: SocketAddr, cfg: WorkbenchConfig) -> anyhow::Result<()> {
             .await
             .with_context(|| format!("cannot listen on {addr} (in use? try --addr 127.0.0.1:0)"))?;
         let local = listener.local_addr()?;
-        if !local.ip().is_loopback() {
-            eprintln!(
-                "warning: serving on {local}, not localhost: anyone who reaches it can drive the twin and make it write calibration files"
-            );
-        }
-        println!("marineblue gui: open http://{local}/");
+        let token = if local.ip().is_loopback() {
+            None
+        } else {
+            Some(guard::new_token().context("cannot make the access token")?)
+        };
+        let url = match &token {
+            None => format!("http://{local}/"),
+            Some(t) => {
+                eprintln!(
+                    "warning: serving on {local}, not localhost: whoever has the address with its token can drive the arm"
+                );
+                format!("http://{local}/?token={t}")
+            }
+        };
+        let access = Arc::new(guard::Access::new(local, token));
+        let app = app.layer(axum::middleware::from_fn_with_state(access, guard::guard));
+        println!("marineblue gui: open {url}");
         axum::serve(listener, app)
             .await
             .context("the server stopped")
@@ -142,6 +162,7 @@ fn router(state: AppState) -> Router {
         .route("/api/state", get(state_json))
         .route("/api/image/{name}", get(image_png))
         .route("/api/action", post(action))
+        .layer(DefaultBodyLimit::max(MAX_ACTION_BYTES))
         .with_state(state)
 }
 

@@ -16,12 +16,13 @@
 //! trained units; the arm's state shown is what the controller was told
 //! (telemetry) and what the calibration makes of it.
 
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
 use image::RgbImage;
 use serde::{Deserialize, Serialize};
-use serde_json::{json, Value};
+
 use shakmaty::{Board, Color, Position, Square};
 
 use crate::engine::EngineSpec;
@@ -81,9 +82,9 @@ pub enum Action {
     VisionRecompute,
     /// Calibrates from the frame alone (the automatic procedure).
     VisionAuto,
-    /// Saves the recomputed calibration and puts it to use.
+    /// Saves the recomputed calibration (as `name` in the GUI's out folder) and puts it to use.
     VisionSave {
-        path: String,
+        name: String,
     },
     /// Clears the board for robot calibration.
     RobotClearBoard,
@@ -110,9 +111,9 @@ pub enum Action {
     RobotMeasureMaps,
     /// Fits the calibration from the parts and shows its reach map.
     RobotCompute,
-    /// Saves the computed calibration and puts it to use.
+    /// Saves the computed calibration (as `name` in the GUI's out folder) and puts it to use.
     RobotSave {
-        path: String,
+        name: String,
     },
 }
 
@@ -134,12 +135,12 @@ pub struct Live {
     images: Vec<(&'static str, u64, RgbImage)>,
     png: Vec<(&'static str, u64, Arc<Vec<u8>>)>,
     /// What vision made of the last live frame.
-    reading: Value,
+    reading: Option<ReadingView>,
     /// Telemetry taken with the last live frame during a ply, and the up
     /// maps that turn it into angles (the calibration in use).
     units: Option<[f64; 5]>,
     maps: Vec<crate::robot::calibration::ServoMap>,
-    state: Value,
+    state: Option<PageState>,
     version: u64,
 }
 
@@ -149,10 +150,10 @@ impl Live {
             vision,
             images: Vec::new(),
             png: Vec::new(),
-            reading: Value::Null,
+            reading: None,
             units: None,
             maps: Vec::new(),
-            state: Value::Null,
+            state: None,
             version: 0,
         }
     }
@@ -198,18 +199,26 @@ impl Live {
                     .iter()
                     .map(|p| r.homography.apply(*p))
                     .collect();
-                self.reading = json!({
-                    "ok": true,
-                    "frame_corners_px": corners,
-                    "grid_corners_px": grid,
-                    "occupancy": r.occupancy.field(),
-                    "occluded": r.occluded,
+                self.reading = Some(ReadingView {
+                    ok: true,
+                    frame_corners_px: corners,
+                    grid_corners_px: grid,
+                    occupancy: Some(r.occupancy.field()),
+                    occluded: r.occluded,
+                    error: None,
                 });
                 let annotated = overlay::annotate(frame, r, self.vision.calibration.frame_ratio);
                 self.put("overlay", annotated);
             }
             Err(e) => {
-                self.reading = json!({"ok": false, "error": e.to_string()});
+                self.reading = Some(ReadingView {
+                    ok: false,
+                    frame_corners_px: Vec::new(),
+                    grid_corners_px: Vec::new(),
+                    occupancy: None,
+                    occluded: false,
+                    error: Some(e.to_string()),
+                });
                 self.put("overlay", frame.clone());
             }
         }
@@ -236,31 +245,136 @@ impl Live {
     }
 
     /// The state the page polls: the worker's last state plus the images'
-    /// versions and the live reading (both change during a ply).
-    pub fn state(&self) -> Value {
-        let mut s = self.state.clone();
-        if let Value::Object(m) = &mut s {
-            let images: serde_json::Map<String, Value> = self
-                .images
-                .iter()
-                .map(|(n, v, _)| (n.to_string(), json!(v)))
-                .collect();
-            m.insert("images".into(), Value::Object(images));
-            m.insert("reading".into(), self.reading.clone());
-            if let (Some(units), Some(Value::Array(servos))) = (
-                self.units,
-                m.get_mut("arm").and_then(|a| a.get_mut("servos")),
-            ) {
-                for (i, servo) in servos.iter_mut().enumerate().take(5) {
-                    servo["units"] = json!(units[i].round() as i32);
-                    if let Some(map) = self.maps.get(i) {
-                        servo["angle_deg"] = json!(map.angle_deg(units[i]));
-                    }
+    /// versions and the live reading (both change during a ply); `None`
+    /// before the workbench first published.
+    pub fn state(&self) -> Option<PageState> {
+        let mut s = self.state.clone()?;
+        s.images = self.images.iter().map(|(n, v, _)| (*n, *v)).collect();
+        s.reading = self.reading.clone();
+        if let Some(units) = self.units {
+            for (i, servo) in s.arm.servos.iter_mut().enumerate().take(5) {
+                servo.units = units[i].round() as i32;
+                if let Some(map) = self.maps.get(i) {
+                    servo.angle_deg = map.angle_deg(units[i]);
                 }
             }
         }
-        s
+        Some(s)
     }
+}
+
+/// Everything the page shows (`GET /api/state`).
+#[derive(Debug, Clone, Serialize)]
+pub struct PageState {
+    pub scene: String,
+    /// The folder saves go to.
+    pub out: String,
+    /// Engine programs the page may name (`--engine-allow`).
+    pub engines_allowed: Vec<String>,
+    /// `game` (pieces set up) or `bench` (board cleared).
+    pub stage: &'static str,
+    pub game: Option<GameView>,
+    pub arm: ArmView,
+    pub vision: VisionView,
+    pub robot: RobotView,
+    pub events: Vec<Event>,
+    /// Image name → version (changes when the image does).
+    pub images: BTreeMap<&'static str, u64>,
+    /// What vision made of the last live frame.
+    pub reading: Option<ReadingView>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct GameView {
+    pub fen: String,
+    /// a1, b1, …, h8: the piece letter (FEN) or null.
+    pub board: Vec<Option<String>>,
+    pub turn: &'static str,
+    pub robot_color: &'static str,
+    pub robot_engine: String,
+    pub human: String,
+    pub white: String,
+    pub black: String,
+    pub moves: Vec<crate::game::PlyRecord>,
+    pub last_move: Option<LastMove>,
+    pub termination: Option<String>,
+    pub result: String,
+    pub playing: bool,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct LastMove {
+    pub from: Option<String>,
+    pub to: String,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct ArmView {
+    pub servos: Vec<ServoView>,
+    pub grasp_point: Option<GraspView>,
+    pub fine_step_units: i32,
+    pub coarse_step_units: i32,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct ServoView {
+    pub servo: usize,
+    /// Commanded set-point, Robix units.
+    pub units: i32,
+    /// The calibration's angle for it.
+    pub angle_deg: f64,
+    pub min_units: i32,
+    pub max_units: i32,
+}
+
+/// Where the calibration in use puts the grasp point.
+#[derive(Debug, Clone, Serialize)]
+pub struct GraspView {
+    /// Board frame x, y and height above the board, mm.
+    pub board_mm: [f64; 3],
+    pub square: Option<String>,
+    pub from_centre_mm: Option<[f64; 2]>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct VisionView {
+    pub has_frame: bool,
+    pub samples: Vec<ClickSample>,
+    pub candidate: bool,
+    pub classes: Vec<ClassView>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct ClassView {
+    pub class: Class,
+    pub rgb: [u8; 3],
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct RobotView {
+    pub lengths_mm: Option<[f64; 5]>,
+    pub maps_measured: bool,
+    pub corners: Vec<CornerView>,
+    pub candidate: bool,
+    pub reach_of: &'static str,
+    pub reach: Vec<SquareReach>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct CornerView {
+    pub square: String,
+    pub units: Option<[i32; 4]>,
+}
+
+/// What vision made of a live frame.
+#[derive(Debug, Clone, Serialize)]
+pub struct ReadingView {
+    pub ok: bool,
+    pub frame_corners_px: Vec<[f64; 2]>,
+    pub grid_corners_px: Vec<[f64; 2]>,
+    pub occupancy: Option<String>,
+    pub occluded: bool,
+    pub error: Option<String>,
 }
 
 enum Stage {
@@ -296,6 +410,103 @@ pub struct WorkbenchConfig {
     /// Calibrations to start with (else calibrated in the twin at start).
     pub vision: Option<VisionCalibration>,
     pub robot: Option<RobotCalibration>,
+    /// The engine programs and PGN files the page may name.
+    pub allowed: Allowed,
+}
+
+/// What the page may make this process run or read, given on the command
+/// line (`--engine-allow PATH…`, `--pgn-allow PATH…`): a page names an
+/// engine program or a PGN file only from these lists (the built-in engine
+/// and the random person need none).
+#[derive(Debug, Clone, Default)]
+pub struct Allowed {
+    engines: Vec<PathBuf>,
+    pgn_files: Vec<PathBuf>,
+}
+
+impl Allowed {
+    /// The lists, each path resolved (links followed) so a page cannot name
+    /// another program through a link or `..`.
+    ///
+    /// # Errors
+    /// A path that does not exist.
+    pub fn new(engines: &[PathBuf], pgn_files: &[PathBuf]) -> Result<Allowed, String> {
+        let resolve = |flag: &str, ps: &[PathBuf]| -> Result<Vec<PathBuf>, String> {
+            ps.iter()
+                .map(|p| {
+                    p.canonicalize()
+                        .map_err(|e| format!("{flag} {}: {e}", p.display()))
+                })
+                .collect()
+        };
+        Ok(Allowed {
+            engines: resolve("--engine-allow", engines)?,
+            pgn_files: resolve("--pgn-allow", pgn_files)?,
+        })
+    }
+
+    fn listed(list: &[PathBuf], p: &std::path::Path) -> bool {
+        p.canonicalize().is_ok_and(|c| list.contains(&c))
+    }
+
+    /// Refuses an engine program not on the list.
+    fn engine(&self, spec: &EngineSpec) -> Result<(), String> {
+        let path = match spec {
+            EngineSpec::Builtin(_) => return Ok(()),
+            EngineSpec::Uci { path, .. } | EngineSpec::Cecp { path, .. } => path,
+        };
+        if Allowed::listed(&self.engines, path) {
+            return Ok(());
+        }
+        Err(format!(
+            "engine {} is not allowed: start the GUI with --engine-allow {} to offer it",
+            path.display(),
+            path.display()
+        ))
+    }
+
+    /// Refuses a simulated person whose engine or PGN file is not on the lists.
+    fn human(&self, human: &str) -> Result<(), String> {
+        if let Some(e) = human.strip_prefix("engine:") {
+            let spec: EngineSpec = e
+                .parse()
+                .map_err(|e: crate::engine::EngineError| e.to_string())?;
+            return self.engine(&spec);
+        }
+        if let Some(spec) = human.strip_prefix("pgn:") {
+            let file = spec.rsplit_once('#').map_or(spec, |(f, _)| f);
+            if !Allowed::listed(&self.pgn_files, std::path::Path::new(file)) {
+                return Err(format!(
+                    "PGN file {file} is not allowed: start the GUI with --pgn-allow {file} to offer it"
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The engine programs offered (for the page).
+    pub fn engines(&self) -> &[PathBuf] {
+        &self.engines
+    }
+}
+
+/// The file a save action names: a plain file name (letters, digits, `-`,
+/// `_`, `.`; ending in `.toml`; no folders) inside the GUI's out folder.
+fn save_target(out: &std::path::Path, name: &str) -> Result<PathBuf, String> {
+    let name = name.trim();
+    let plain = !name.is_empty()
+        && name.len() <= 64
+        && !name.starts_with('.')
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'));
+    if !plain || !name.ends_with(".toml") || name == ".toml" {
+        return Err(format!(
+            "save as {name:?}: give a plain file name ending in .toml (letters, digits, - _ .; no folders); it is saved in {}",
+            out.display()
+        ));
+    }
+    Ok(out.join(name))
 }
 
 /// The GUI's state and everything it can do.
@@ -483,6 +694,21 @@ impl Workbench {
                 let human = human
                     .filter(|h| !h.trim().is_empty())
                     .unwrap_or_else(|| DEFAULT_HUMAN.into());
+                let engine: EngineSpec =
+                    robot_engine
+                        .trim()
+                        .parse()
+                        .map_err(|e: crate::engine::EngineError| {
+                            format!("new game: robot engine: {e}")
+                        })?;
+                self.cfg
+                    .allowed
+                    .engine(&engine)
+                    .map_err(|e| format!("new game: robot engine: {e}"))?;
+                self.cfg
+                    .allowed
+                    .human(human.trim())
+                    .map_err(|e| format!("new game: the person: {e}"))?;
                 self.new_game(robot_engine.trim(), color, human.trim())
                     .map_err(|e| format!("new game: {e}"))?;
                 Ok(format!(
@@ -540,13 +766,13 @@ impl Workbench {
             }
             Action::VisionRecompute => self.vision_recompute(false),
             Action::VisionAuto => self.vision_recompute(true),
-            Action::VisionSave { path } => {
+            Action::VisionSave { name } => {
                 let cal = self
                     .vision
                     .candidate
                     .clone()
                     .ok_or("recompute the calibration before saving it")?;
-                let path = PathBuf::from(path.trim());
+                let path = save_target(&self.cfg.out, &name)?;
                 save_toml(&path, |p| cal.save(p))?;
                 self.vision_cal = cal.clone();
                 lock(&self.live).vision = Vision::new(cal.clone());
@@ -672,12 +898,12 @@ impl Workbench {
                     "robot calibration computed: {n} of 64 squares reachable"
                 ))
             }
-            Action::RobotSave { path } => {
+            Action::RobotSave { name } => {
+                let path = save_target(&self.cfg.out, &name)?;
                 let cal = match self.robot.candidate.clone() {
                     Some(c) => c,
                     None => self.robot_compute()?,
                 };
-                let path = PathBuf::from(path.trim());
                 save_toml(&path, |p| cal.save(p))?;
                 self.robot_cal = cal.clone();
                 self.robot.candidate = Some(cal.clone());
@@ -926,16 +1152,16 @@ impl Workbench {
 
     /// Builds the state the page shows and hands it to [`Live`].
     pub fn publish(&mut self) {
-        let servos: Vec<Value> = (0..5)
+        let servos: Vec<ServoView> = (0..5)
             .map(|i| {
                 let units = self.table().commanded_units(i);
-                json!({
-                    "servo": i + 1,
-                    "units": units.round() as i32,
-                    "angle_deg": self.robot_cal.maps[i].angle_deg(units),
-                    "min_units": self.plan.min_units[i],
-                    "max_units": self.plan.max_units[i],
-                })
+                ServoView {
+                    servo: i + 1,
+                    units: units.round() as i32,
+                    angle_deg: self.robot_cal.maps[i].angle_deg(units),
+                    min_units: self.plan.min_units[i],
+                    max_units: self.plan.max_units[i],
+                }
             })
             .collect();
         let units: [f64; 4] = std::array::from_fn(|i| self.table().commanded_units(i));
@@ -943,79 +1169,110 @@ impl Workbench {
             let sq_mm = self.cfg.scene.board.square_mm;
             let (f, r) = ((p[0] / sq_mm).floor(), (p[1] / sq_mm).floor());
             let over = (0.0..8.0).contains(&f) && (0.0..8.0).contains(&r);
-            json!({
-                "board_mm": p,
-                "square": over.then(|| Square::from_coords(shakmaty::File::new(f as u32), shakmaty::Rank::new(r as u32)).to_string()),
-                "from_centre_mm": over.then(|| [p[0] - (f + 0.5) * sq_mm, p[1] - (r + 0.5) * sq_mm]),
-            })
+            GraspView {
+                board_mm: p,
+                square: over.then(|| {
+                    Square::from_coords(
+                        shakmaty::File::new(f as u32),
+                        shakmaty::Rank::new(r as u32),
+                    )
+                    .to_string()
+                }),
+                from_centre_mm: over.then(|| [p[0] - (f + 0.5) * sq_mm, p[1] - (r + 0.5) * sq_mm]),
+            }
         });
+        let color_name = |c: Color| if c == Color::White { "white" } else { "black" };
         let game = match &self.stage {
             Stage::Game(g) => {
                 let pos = g.position();
-                let board: Vec<Value> = Square::ALL
-                    .iter()
-                    .map(|sq| match pos.board().piece_at(*sq) {
-                        Some(p) => json!(p.char().to_string()),
-                        None => Value::Null,
-                    })
-                    .collect();
-                let last = g.moves().last().map(|m| {
-                    json!({
-                        "from": m.from().map(|s| s.to_string()),
-                        "to": m.to().to_string(),
-                    })
-                });
                 let (white, black) = g.players();
-                json!({
-                    "fen": shakmaty::fen::Fen::from_position(pos, shakmaty::EnPassantMode::Legal).to_string(),
-                    "board": board,
-                    "turn": if pos.turn() == Color::White { "white" } else { "black" },
-                    "robot_color": if self.robot_color == Color::White { "white" } else { "black" },
-                    "robot_engine": self.robot_engine,
-                    "human": self.human,
-                    "white": white,
-                    "black": black,
-                    "moves": g.records(),
-                    "last_move": last,
-                    "termination": g.termination(),
-                    "result": g.result(),
-                    "playing": self.playing,
+                Some(GameView {
+                    fen: shakmaty::fen::Fen::from_position(pos, shakmaty::EnPassantMode::Legal)
+                        .to_string(),
+                    board: Square::ALL
+                        .iter()
+                        .map(|sq| pos.board().piece_at(*sq).map(|p| p.char().to_string()))
+                        .collect(),
+                    turn: color_name(pos.turn()),
+                    robot_color: color_name(self.robot_color),
+                    robot_engine: self.robot_engine.clone(),
+                    human: self.human.clone(),
+                    white: white.to_string(),
+                    black: black.to_string(),
+                    moves: g.records().to_vec(),
+                    last_move: g.moves().last().map(|m| LastMove {
+                        from: m.from().map(|s| s.to_string()),
+                        to: m.to().to_string(),
+                    }),
+                    termination: g.termination().map(str::to_string),
+                    result: g.result(),
+                    playing: self.playing,
                 })
             }
-            Stage::Bench(_) => Value::Null,
+            Stage::Bench(_) => None,
         };
         let reach = reach_map(
             &self.cfg.scene,
             self.robot.candidate.as_ref().unwrap_or(&self.robot_cal),
         );
-        let state = json!({
-            "scene": self.cfg.scene_path,
-            "stage": match self.stage { Stage::Game(_) => "game", Stage::Bench(_) => "bench" },
-            "game": game,
-            "arm": {
-                "servos": servos,
-                "grasp_point": grasp,
-                "fine_step_units": FINE_STEP_UNITS,
-                "coarse_step_units": COARSE_STEP_UNITS,
+        let state = PageState {
+            scene: self.cfg.scene_path.clone(),
+            out: self.cfg.out.display().to_string(),
+            engines_allowed: self
+                .cfg
+                .allowed
+                .engines()
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect(),
+            stage: match self.stage {
+                Stage::Game(_) => "game",
+                Stage::Bench(_) => "bench",
             },
-            "vision": {
-                "has_frame": self.vision.frame.is_some(),
-                "samples": self.vision.clicks,
-                "candidate": self.vision.candidate.is_some(),
-                "classes": Class::ALL.iter().map(|c| json!({"class": c, "rgb": c.map_rgb()})).collect::<Vec<_>>(),
+            game,
+            arm: ArmView {
+                servos,
+                grasp_point: grasp,
+                fine_step_units: FINE_STEP_UNITS,
+                coarse_step_units: COARSE_STEP_UNITS,
             },
-            "robot": {
-                "lengths_mm": self.robot.lengths_mm,
-                "maps_measured": self.robot.maps.is_some(),
-                "corners": CORNERS.iter().zip(&self.robot.corners).map(|(s, u)| json!({"square": s.to_string(), "units": u})).collect::<Vec<_>>(),
-                "candidate": self.robot.candidate.is_some(),
-                "reach_of": if self.robot.candidate.is_some() { "computed calibration" } else { "calibration in use" },
-                "reach": reach,
+            vision: VisionView {
+                has_frame: self.vision.frame.is_some(),
+                samples: self.vision.clicks.clone(),
+                candidate: self.vision.candidate.is_some(),
+                classes: Class::ALL
+                    .iter()
+                    .map(|c| ClassView {
+                        class: *c,
+                        rgb: c.map_rgb(),
+                    })
+                    .collect(),
             },
-            "events": self.events,
-        });
+            robot: RobotView {
+                lengths_mm: self.robot.lengths_mm,
+                maps_measured: self.robot.maps.is_some(),
+                corners: CORNERS
+                    .iter()
+                    .zip(&self.robot.corners)
+                    .map(|(s, u)| CornerView {
+                        square: s.to_string(),
+                        units: *u,
+                    })
+                    .collect(),
+                candidate: self.robot.candidate.is_some(),
+                reach_of: if self.robot.candidate.is_some() {
+                    "computed calibration"
+                } else {
+                    "calibration in use"
+                },
+                reach,
+            },
+            events: self.events.clone(),
+            images: BTreeMap::new(),
+            reading: None,
+        };
         let mut live = lock(&self.live);
-        live.state = state;
+        live.state = Some(state);
         // The state is current again: telemetry from frames comes after it.
         live.units = None;
         live.maps = self.robot_cal.maps.clone();
@@ -1094,14 +1351,11 @@ pub fn reach_map(scene: &Scene, cal: &RobotCalibration) -> Vec<SquareReach> {
         .collect()
 }
 
-/// Saves through `save`, creating the folder; errors name the file.
+/// Saves through `save` (atomically), creating the out folder; errors name the file.
 fn save_toml(
     path: &std::path::Path,
     save: impl FnOnce(&std::path::Path) -> std::io::Result<()>,
 ) -> Result<(), String> {
-    if path.as_os_str().is_empty() {
-        return Err("give a file name to save to".into());
-    }
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)
             .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;

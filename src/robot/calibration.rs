@@ -136,10 +136,12 @@ impl RobotCalibration {
     /// Unreadable or malformed file (with its path).
     pub fn load(path: &Path) -> Result<RobotCalibration, RobotCalibrationError> {
         let p = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| RobotCalibrationError::Read {
-            path: p.clone(),
-            source,
-        })?;
+        let text = crate::files::read_text_bounded(path, crate::files::MAX_CONFIG_BYTES).map_err(
+            |source| RobotCalibrationError::Read {
+                path: p.clone(),
+                source,
+            },
+        )?;
         let cal: RobotCalibration =
             toml::from_str(&text).map_err(|e| RobotCalibrationError::Parse {
                 path: p.clone(),
@@ -197,11 +199,12 @@ impl RobotCalibration {
     /// The file cannot be written.
     pub fn save(&self, path: &Path) -> std::io::Result<()> {
         let text = toml::to_string_pretty(self).map_err(std::io::Error::other)?;
-        std::fs::write(
+        crate::files::write_atomic(
             path,
             format!(
                 "# marineblue robot calibration (written by `marineblue calibrate robot`)\n{text}"
-            ),
+            )
+            .as_bytes(),
         )
     }
 

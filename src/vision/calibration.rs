@@ -72,10 +72,12 @@ impl VisionCalibration {
     /// Unreadable, not TOML, unknown fields, or nonsense values (named).
     pub fn load(path: &Path) -> Result<VisionCalibration, CalibrationError> {
         let p = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| CalibrationError::Read {
-            path: p.clone(),
-            source,
-        })?;
+        let text = crate::files::read_text_bounded(path, crate::files::MAX_CONFIG_BYTES).map_err(
+            |source| CalibrationError::Read {
+                path: p.clone(),
+                source,
+            },
+        )?;
         let cal: VisionCalibration =
             toml::from_str(&text).map_err(|e| CalibrationError::Parse {
                 path: p.clone(),
@@ -92,7 +94,11 @@ impl VisionCalibration {
     /// The file cannot be written.
     pub fn save(&self, path: &Path) -> std::io::Result<()> {
         let text = toml::to_string_pretty(self).map_err(std::io::Error::other)?;
-        std::fs::write(path, format!("# marineblue vision calibration (written by `marineblue calibrate vision`)\n{text}"))
+        crate::files::write_atomic(
+            path,
+            format!("# marineblue vision calibration (written by `marineblue calibrate vision`)\n{text}")
+                .as_bytes(),
+        )
     }
 
     fn check(&self) -> Result<(), String> {

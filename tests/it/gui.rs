@@ -57,7 +57,7 @@ fn start_gui(out: &Path) -> (Killed, String) {
         .arg(out)
         .current_dir(out)
         .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
+        .stderr(std::fs::File::create(out.join("gui-stderr.log")).expect("a log file"))
         .spawn()
         .expect("marineblue gui starts");
     let stdout = child.stdout.take().expect("piped stdout");
@@ -431,13 +431,27 @@ async fn walk_through(c: Client, url: String, work: PathBuf, shots: PathBuf) {
     )
     .await;
     screenshot(&c, &shots, "02-vision-calibration.png").await;
-    type_into(&c, "vision-path", "calibrations/vision.toml").await;
+    // Saves go into the out folder under a plain name, nowhere else.
+    for bad in [
+        "calibrations/vision.toml",
+        "../vision.toml",
+        "/tmp/vision.toml",
+        "vision",
+    ] {
+        type_into(&c, "vision-path", bad).await;
+        act(&c, "#btn-vision-save").await;
+        assert!(
+            error_banner(&c).await.contains("plain file name"),
+            "save as {bad} refused: {}",
+            error_banner(&c).await
+        );
+    }
+    assert!(!work.join("calibrations").exists() && !work.join("../vision.toml").exists());
+    type_into(&c, "vision-path", "vision.toml").await;
     act(&c, "#btn-vision-save").await;
     assert_eq!(error_banner(&c).await, "");
-    let saved = marineblue::vision::calibration::VisionCalibration::load(
-        &work.join("calibrations/vision.toml"),
-    )
-    .expect("the saved vision calibration loads");
+    let saved = marineblue::vision::calibration::VisionCalibration::load(&work.join("vision.toml"))
+        .expect("the saved vision calibration loads");
     assert_eq!(
         saved.domains.len(),
         5,
@@ -539,10 +553,10 @@ async fn walk_through(c: Client, url: String, work: PathBuf, shots: PathBuf) {
     )
     .await;
     screenshot(&c, &shots, "03-robot-calibration.png").await;
-    type_into(&c, "robot-path", "calibrations/robot.toml").await;
+    type_into(&c, "robot-path", "robot.toml").await;
     act(&c, "#btn-robot-save").await;
     assert_eq!(error_banner(&c).await, "");
-    marineblue::robot::calibration::RobotCalibration::load(&work.join("calibrations/robot.toml"))
+    marineblue::robot::calibration::RobotCalibration::load(&work.join("robot.toml"))
         .expect("the saved robot calibration loads");
 
     // A new game with both new calibrations: the human's move, then the robot's.
@@ -627,6 +641,7 @@ fn the_workbench_refuses_bad_actions_with_what_to_do() {
         out: out.clone(),
         vision: None,
         robot: None,
+        allowed: Default::default(),
     })
     .expect("the workbench starts");
     let refused = |wb: &mut Workbench, a: Action| wb.act(a).expect_err("refused");
@@ -657,7 +672,7 @@ fn the_workbench_refuses_bad_actions_with_what_to_do() {
     assert!(refused(
         &mut wb,
         Action::VisionSave {
-            path: "x.toml".into()
+            name: "x.toml".into()
         }
     )
     .contains("recompute"));
@@ -680,11 +695,42 @@ fn the_workbench_refuses_bad_actions_with_what_to_do() {
     assert!(refused(
         &mut wb,
         Action::RobotSave {
-            path: out.join("r.toml").display().to_string()
+            name: "r.toml".into()
         }
     )
     .contains("record the corner squares h1, h8, a8 first"));
     assert!(!out.join("r.toml").exists(), "nothing saved");
+    // Saves only under plain names in the out folder; engines and PGN files
+    // only from the lists given on the command line.
+    for bad in [
+        "../r.toml",
+        "/tmp/r.toml",
+        "sub/r.toml",
+        ".toml",
+        "r.txt",
+        "",
+    ] {
+        assert!(
+            refused(&mut wb, Action::RobotSave { name: bad.into() }).contains("plain file name"),
+            "{bad:?}"
+        );
+    }
+    for (engine, human) in [
+        ("uci:/bin/sh", None),
+        ("cecp:/usr/bin/env", None),
+        ("builtin", Some("engine:uci:/bin/sh")),
+        ("builtin", Some("pgn:/etc/passwd")),
+    ] {
+        let e = refused(
+            &mut wb,
+            Action::NewGame {
+                robot_engine: engine.into(),
+                robot_color: "black".into(),
+                human: human.map(str::to_string),
+            },
+        );
+        assert!(e.contains("is not allowed") && e.contains("-allow"), "{e}");
+    }
     // The actions JSON the page sends parses; a wrong one names the problem.
     let a: Action =
         serde_json::from_str(r#"{"action":"robot-jog","servo":2,"delta":-5}"#).expect("parses");
@@ -698,4 +744,225 @@ fn the_workbench_refuses_bad_actions_with_what_to_do() {
     let e = serde_json::from_str::<Action>(r#"{"action":"robot-jog","servo":2}"#)
         .expect_err("incomplete");
     assert!(e.to_string().contains("delta"), "{e}");
+}
+
+/// One raw HTTP/1.1 request to the GUI (headers as given, nothing added):
+/// the status code and the body.
+fn raw_http(port: u16, request: &str) -> (u16, String) {
+    use std::io::{Read, Write};
+    let mut s = TcpStream::connect(("127.0.0.1", port)).expect("the GUI listens");
+    s.set_read_timeout(Some(Duration::from_secs(30)))
+        .expect("timeout");
+    s.write_all(request.as_bytes()).expect("request sent");
+    let mut answer = String::new();
+    let _ = s.read_to_string(&mut answer);
+    let status = answer
+        .split_whitespace()
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .unwrap_or(0);
+    let body = answer
+        .split_once("\r\n\r\n")
+        .map_or("", |(_, b)| b)
+        .to_string();
+    (status, body)
+}
+
+fn post_action(
+    port: u16,
+    host: &str,
+    extra: &str,
+    content_type: &str,
+    body: &str,
+) -> (u16, String) {
+    raw_http(
+        port,
+        &format!(
+            "POST /api/action HTTP/1.1\r\nHost: {host}\r\n{extra}Content-Type: {content_type}\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
+            body.len()
+        ),
+    )
+}
+
+fn page_state(port: u16) -> Value {
+    let (status, body) = raw_http(
+        port,
+        &format!("GET /api/state HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nConnection: close\r\n\r\n"),
+    );
+    assert_eq!(status, 200, "{body}");
+    serde_json::from_str(&body).expect("the state is JSON")
+}
+
+/// Serves `page` to every request on a free port of 127.0.0.1 (another
+/// origin than the GUI's) until the test process ends.
+fn serve_page(page: String) -> u16 {
+    use std::io::{Read, Write};
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").expect("a port");
+    let port = listener.local_addr().expect("its address").port();
+    std::thread::spawn(move || {
+        for mut s in listener.incoming().map_while(Result::ok).take(50) {
+            let mut buf = [0u8; 4096];
+            let _ = s.read(&mut buf);
+            let _ = write!(
+                s,
+                "HTTP/1.1 200 OK\r\nContent-Type: text/html\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{page}",
+                page.len()
+            );
+        }
+    });
+    port
+}
+
+/// Another web page the user visits (another origin) tries to drive the
+/// GUI: a form post, a no-cors fetch with a text body, a JSON fetch (which
+/// needs a CORS preflight). All are refused and nothing changes: no frame
+/// taken, no file written, no event. Raw requests with a foreign Host
+/// (DNS rebinding) or a non-JSON body are refused too; the page's own
+/// request is served.
+#[test]
+fn other_web_pages_cannot_drive_the_gui() {
+    if !program(CHROMIUM, "chromium") || !program(CHROMEDRIVER, "chromium-driver") {
+        return;
+    }
+    let work = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("gui-cross-origin");
+    let _ = std::fs::remove_dir_all(&work);
+    std::fs::create_dir_all(&work).expect("work dir");
+    let (_gui, url) = start_gui(&work);
+    let port: u16 = url
+        .trim_end_matches('/')
+        .rsplit(':')
+        .next()
+        .and_then(|p| p.parse().ok())
+        .expect("a port in the URL");
+    let gui = format!("http://127.0.0.1:{port}");
+    let events_before = page_state(port)["events"].as_array().map_or(0, Vec::len);
+
+    // Raw requests as a rebinding page or a careless script would send them.
+    let frame = r#"{"action":"vision-frame"}"#;
+    let host = format!("127.0.0.1:{port}");
+    for (h, extra, ct, what) in [
+        ("evil.example", "", "application/json", "a foreign Host"),
+        (
+            &format!("evil.example:{port}")[..],
+            "",
+            "application/json",
+            "a foreign Host with the port",
+        ),
+        (
+            &host[..],
+            "Origin: http://evil.example\r\n",
+            "application/json",
+            "a foreign Origin",
+        ),
+        (&host[..], "", "text/plain", "a text body"),
+        (
+            &host[..],
+            "",
+            "application/x-www-form-urlencoded",
+            "a form body",
+        ),
+        (
+            &host[..],
+            "Sec-Fetch-Site: cross-site\r\n",
+            "application/json",
+            "a cross-site fetch",
+        ),
+    ] {
+        let (status, body) = post_action(port, h, extra, ct, frame);
+        assert!(
+            status == 403 || status == 415,
+            "{what}: refused, got {status} {body}"
+        );
+        assert!(body.contains("\"ok\":false"), "{what}: {body}");
+    }
+    assert_eq!(page_state(port)["vision"]["has_frame"], json!(false));
+
+    let evil = format!(
+        r#"<!doctype html><html><body>
+<form id="f" method="POST" action="{gui}/api/action" enctype="text/plain" target="sink">
+<input name='{{"action":"vision-frame","x":"' value='"}}'></form>
+<iframe name="sink"></iframe>
+<script>
+window.results = [];
+async function go() {{
+  const send = async (label, opts) => {{
+    try {{ const r = await fetch("{gui}/api/action", opts); results.push(label + ": " + r.type + " " + r.status); }}
+    catch (e) {{ results.push(label + ": failed"); }}
+  }};
+  for (const a of ['{{"action":"vision-frame"}}', '{{"action":"vision-auto"}}', '{{"action":"vision-save","name":"pwned.toml"}}',
+                   '{{"action":"new-game","robot_engine":"uci:/bin/sh","robot_color":"black"}}']) {{
+    await send("no-cors text", {{method: "POST", mode: "no-cors", headers: {{"Content-Type": "text/plain"}}, body: a}});
+    await send("cors json", {{method: "POST", headers: {{"Content-Type": "application/json"}}, body: a}});
+  }}
+  document.getElementById("f").submit();
+  await new Promise((r) => setTimeout(r, 1000));
+  window.done = true;
+}}
+go();
+</script></body></html>"#
+    );
+    let evil_port = serve_page(evil);
+    let (_driver, driver_url) = start_chromedriver();
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .expect("a runtime");
+    let results = rt.block_on(async {
+        let c = browser(&driver_url, &work.join("chromium-profile")).await;
+        let visit = async {
+            c.goto(&format!("http://127.0.0.1:{evil_port}/"))
+                .await
+                .expect("the other page loads");
+            wait_for(&c, "window.done === true", "the other page's attempts", 60).await;
+            c.execute("return window.results;", vec![])
+                .await
+                .expect("results")
+        };
+        let r = tokio::time::timeout(Duration::from_secs(120), visit).await;
+        let _ = c.close().await;
+        r.expect("the visit ends")
+    });
+    eprintln!("the other page saw: {results}");
+    // The JSON fetch dies at the preflight; the no-cors ones are opaque.
+    for r in results.as_array().expect("a list") {
+        let r = r.as_str().unwrap_or_default();
+        assert!(
+            r.ends_with(": failed") || r.ends_with("opaque 0"),
+            "the other page learnt nothing: {r}"
+        );
+    }
+    let state = page_state(port);
+    assert_eq!(
+        state["vision"]["has_frame"],
+        json!(false),
+        "no calibration frame taken"
+    );
+    assert_eq!(
+        state["game"]["robot_engine"],
+        json!("builtin"),
+        "no new game"
+    );
+    assert_eq!(
+        state["events"].as_array().map_or(0, Vec::len),
+        events_before,
+        "no action reached the workbench"
+    );
+    assert!(!work.join("pwned.toml").exists(), "nothing written");
+    let log = std::fs::read_to_string(work.join("gui-stderr.log")).unwrap_or_default();
+    let refusals = log.lines().filter(|l| l.contains("refused")).count();
+    assert!(
+        refusals >= 6 + 9,
+        "every attempt refused and logged ({refusals}):\n{log}"
+    );
+
+    // The page's own request is served.
+    let (status, body) = post_action(
+        port,
+        &host,
+        &format!("Origin: {gui}\r\n"),
+        "application/json",
+        frame,
+    );
+    assert_eq!(status, 200, "{body}");
+    assert_eq!(page_state(port)["vision"]["has_frame"], json!(true));
 }
