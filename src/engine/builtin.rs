@@ -435,9 +435,12 @@ impl Engine for Builtin {
         };
         self.nodes = 0;
         self.stop = false;
-        self.deadline = limits
-            .movetime_ms
-            .map(|ms| t0 + std::time::Duration::from_millis(ms));
+        // A search given by depth or nodes is deterministic; the hard cap
+        // only stops one that would otherwise run for minutes.
+        let cap = t0 + super::SEARCH_TIME_CAP;
+        self.deadline = Some(limits.movetime_ms.map_or(cap, |ms| {
+            (t0 + std::time::Duration::from_millis(ms)).min(cap)
+        }));
         self.node_limit = limits.nodes;
         self.killers = [[None; 2]; MAX_PLY];
         let max_depth =

@@ -92,6 +92,14 @@ fn recv_kicking<T: Transport>(
     pings: &mut u32,
 ) -> Result<String, EngineError> {
     loop {
+        // The deadline holds however much the engine prints meanwhile.
+        if std::time::Instant::now() >= deadline {
+            return Err(EngineError::Timeout {
+                name: io.name(),
+                waiting_for: waiting_for.to_string(),
+                seconds: HANDSHAKE_TIMEOUT.as_secs_f64(),
+            });
+        }
         match io.recv(Duration::from_millis(200), waiting_for) {
             Ok(l) => return Ok(l),
             Err(EngineError::Timeout {
@@ -181,7 +189,7 @@ impl<T: Transport> Engine for CecpEngine<T> {
                 self.io.send("level 40 5 0")?;
                 self.io.send(&format!("time {cs}"))?;
                 self.io.send(&format!("otim {cs}"))?;
-                Duration::from_millis(ms) + Duration::from_secs(10)
+                (Duration::from_millis(ms) + Duration::from_secs(10)).min(super::SEARCH_TIME_CAP)
             }
             (None, d) => {
                 let d = d.unwrap_or(4);
@@ -191,7 +199,7 @@ impl<T: Transport> Engine for CecpEngine<T> {
                 self.io.send("level 40 5 0")?;
                 self.io.send("time 3000")?;
                 self.io.send("otim 3000")?;
-                Duration::from_secs(60)
+                super::uci::DEPTH_SEARCH_DEADLINE
             }
         };
         self.io.send("go")?;
@@ -218,6 +226,13 @@ impl<T: Transport> Engine for CecpEngine<T> {
                 }
                 Err(e) => return Err(e),
             };
+            if std::time::Instant::now() >= deadline {
+                return Err(EngineError::Timeout {
+                    name: self.engine_name.clone(),
+                    waiting_for: "move".into(),
+                    seconds: timeout.as_secs_f64(),
+                });
+            }
             let words: Vec<&str> = l.split_whitespace().collect();
             // `move e7e5` (CECP) or GNU Chess's `My move is : e7e5`.
             let answer = match words.as_slice() {

@@ -19,8 +19,18 @@ pub mod uci_server;
 
 use std::path::PathBuf;
 use std::str::FromStr;
+use std::time::Duration;
 
 use shakmaty::{Chess, Move};
+
+/// The longest any one search may take, whatever its limits say: the
+/// built-in engine stops there with its best move so far; an external
+/// engine that has not answered by then is told `stop` and, silent, given up.
+pub const SEARCH_TIME_CAP: Duration = Duration::from_secs(60);
+/// The largest limits a spec may give.
+pub const MAX_DEPTH: u64 = 64;
+pub const MAX_MOVETIME_MS: u64 = 600_000;
+pub const MAX_NODES: u64 = 10_000_000_000;
 
 /// How long to search. Empty: the engine's own default.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -149,14 +159,19 @@ impl FromStr for EngineSpec {
         let kind = parts.next().unwrap_or("");
         let mut limits = Limits::default();
         let take_limit = |k: &str, v: &str, limits: &mut Limits| -> Result<bool, EngineError> {
-            let n = || {
-                v.parse::<u64>()
-                    .map_err(|_| bad(format!("{k}={v:?} is not a whole number")))
+            let n = |max: u64| {
+                let x = v
+                    .parse::<u64>()
+                    .map_err(|_| bad(format!("{k}={v:?} is not a whole number")))?;
+                if x == 0 || x > max {
+                    return Err(bad(format!("{k}={x}: must be from 1 to {max}")));
+                }
+                Ok(x)
             };
             match k {
-                "depth" => limits.depth = Some(n()?.clamp(1, 64) as u32),
-                "movetime" => limits.movetime_ms = Some(n()?.max(1)),
-                "nodes" => limits.nodes = Some(n()?.max(1)),
+                "depth" => limits.depth = Some(n(MAX_DEPTH)? as u32),
+                "movetime" => limits.movetime_ms = Some(n(MAX_MOVETIME_MS)?),
+                "nodes" => limits.nodes = Some(n(MAX_NODES)?),
                 _ => return Ok(false),
             }
             Ok(true)
@@ -180,11 +195,28 @@ impl FromStr for EngineSpec {
                     .next()
                     .filter(|p| !p.is_empty())
                     .ok_or_else(|| bad("missing the engine's path".into()))?;
+                if path.chars().any(char::is_control) {
+                    return Err(bad("the engine's path has a control character".into()));
+                }
                 let mut options = Vec::new();
                 for p in parts {
                     let (k, v) = p
                         .split_once('=')
                         .ok_or_else(|| bad(format!("{p:?}: expected Name=Value")))?;
+                    // An option goes into one `setoption name K value V` line:
+                    // a newline would start another command.
+                    if let Some(c) = p.chars().find(|c| c.is_control()) {
+                        return Err(bad(format!(
+                            "option {k:?}: control character {c:?} is not allowed in an option"
+                        )));
+                    }
+                    if k.trim().is_empty()
+                        || k.split_whitespace().any(|w| w == "value" || w == "name")
+                    {
+                        return Err(bad(format!(
+                            "option {k:?}: a name must not be empty or contain the words name or value"
+                        )));
+                    }
                     if !take_limit(k, v, &mut limits)? {
                         if kind == "cecp" {
                             return Err(bad(format!(

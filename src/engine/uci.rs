@@ -25,12 +25,48 @@ pub trait Transport {
     fn name(&self) -> String;
 }
 
-/// A child process speaking on stdin/stdout; a reader thread feeds a channel.
+/// The longest line an engine may print (Stockfish's longest `info` lines
+/// are a few hundred bytes); a longer one is a protocol error, so an engine
+/// that prints without newlines cannot fill the memory.
+pub const MAX_LINE_BYTES: usize = 64 * 1024;
+
+/// A child process speaking on stdin/stdout; a reader thread feeds a
+/// channel with its lines (each at most [`MAX_LINE_BYTES`]).
 pub struct ChildTransport {
     name: String,
     child: Child,
     stdin: ChildStdin,
-    lines: Receiver<String>,
+    lines: Receiver<Result<String, String>>,
+}
+
+/// Reads lines of at most `max` bytes into `tx` until the end, an error or
+/// an over-long line (reported, then the reader stops).
+fn read_lines(stdout: impl std::io::Read, max: usize, tx: &mpsc::Sender<Result<String, String>>) {
+    let mut r = BufReader::new(stdout);
+    let mut buf = Vec::new();
+    loop {
+        buf.clear();
+        match std::io::Read::take(&mut r, max as u64 + 1).read_until(b'\n', &mut buf) {
+            Ok(0) | Err(_) => return,
+            Ok(_) => {}
+        }
+        if buf.last() != Some(&b'\n') && buf.len() > max {
+            let _ = tx.send(Err(format!(
+                "printed a line longer than {} KiB",
+                max / 1024
+            )));
+            return;
+        }
+        while matches!(buf.last(), Some(b'\n' | b'\r')) {
+            buf.pop();
+        }
+        if tx
+            .send(Ok(String::from_utf8_lossy(&buf).into_owned()))
+            .is_err()
+        {
+            return;
+        }
+    }
 }
 
 impl ChildTransport {
@@ -59,18 +95,7 @@ impl ChildTransport {
             .take()
             .ok_or_else(|| spawn_err("no stdout".into()))?;
         let (tx, rx) = mpsc::channel();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stdout).lines() {
-                match line {
-                    Ok(l) => {
-                        if tx.send(l).is_err() {
-                            return;
-                        }
-                    }
-                    Err(_) => return,
-                }
-            }
-        });
+        std::thread::spawn(move || read_lines(stdout, MAX_LINE_BYTES, &tx));
         let name = path.file_name().map_or_else(
             || path.display().to_string(),
             |n| n.to_string_lossy().into_owned(),
@@ -95,7 +120,11 @@ impl Transport for ChildTransport {
     }
     fn recv(&mut self, timeout: Duration, waiting_for: &str) -> Result<String, EngineError> {
         match self.lines.recv_timeout(timeout) {
-            Ok(l) => Ok(l),
+            Ok(Ok(l)) => Ok(l),
+            Ok(Err(why)) => Err(EngineError::Protocol(format!(
+                "engine {} {why} while we waited for {waiting_for:?}",
+                self.name
+            ))),
             Err(RecvTimeoutError::Timeout) => Err(EngineError::Timeout {
                 name: self.name.clone(),
                 waiting_for: waiting_for.to_string(),
@@ -158,8 +187,9 @@ impl<T: Transport> UciEngine<T> {
     ) -> Result<UciEngine<T>, EngineError> {
         io.send("uci")?;
         let mut engine_name = io.name();
+        let deadline = std::time::Instant::now() + HANDSHAKE_TIMEOUT;
         loop {
-            let l = io.recv(HANDSHAKE_TIMEOUT, "uciok")?;
+            let l = recv_before(&mut io, deadline, "uciok")?;
             if let Some(n) = l.strip_prefix("id name ") {
                 engine_name = n.trim().to_string();
             }
@@ -181,12 +211,31 @@ impl<T: Transport> UciEngine<T> {
 
     fn ready(&mut self) -> Result<(), EngineError> {
         self.io.send("isready")?;
+        let deadline = std::time::Instant::now() + HANDSHAKE_TIMEOUT;
         loop {
-            if self.io.recv(HANDSHAKE_TIMEOUT, "readyok")?.trim() == "readyok" {
+            if recv_before(&mut self.io, deadline, "readyok")?.trim() == "readyok" {
                 return Ok(());
             }
         }
     }
+}
+
+/// The next line, if it comes before `deadline` (one deadline for a whole
+/// exchange, however many lines the engine prints meanwhile).
+pub(crate) fn recv_before<T: Transport>(
+    io: &mut T,
+    deadline: std::time::Instant,
+    waiting_for: &str,
+) -> Result<String, EngineError> {
+    let left = deadline.saturating_duration_since(std::time::Instant::now());
+    if left.is_zero() {
+        return Err(EngineError::Timeout {
+            name: io.name(),
+            waiting_for: waiting_for.to_string(),
+            seconds: HANDSHAKE_TIMEOUT.as_secs_f64(),
+        });
+    }
+    io.recv(left, waiting_for)
 }
 
 /// `position …` for a start position and moves.
@@ -209,19 +258,30 @@ pub fn position_command(start: &Chess, moves: &[Move]) -> String {
     s
 }
 
-/// `go …` for limits (default: depth 8).
+/// What a search with no limits asks for: deterministic, and quick for
+/// any real engine (Stockfish answers depth 8 in milliseconds).
+pub const DEFAULT_DEPTH: u32 = 8;
+/// Time past `movetime` an engine has to answer (process start-up, output).
+pub const MOVETIME_MARGIN: Duration = Duration::from_secs(2);
+/// The whole search by depth or nodes must end within this.
+pub const DEPTH_SEARCH_DEADLINE: Duration = Duration::from_secs(30);
+/// After `stop`, how long an engine has to name its move.
+pub const STOP_GRACE: Duration = Duration::from_secs(1);
+
+/// `go …` for limits (default: depth 8) and how long the whole search may
+/// take before the engine is told `stop`.
 pub fn go_command(l: &Limits) -> (String, Duration) {
     if let Some(ms) = l.movetime_ms {
         (
             format!("go movetime {ms}"),
-            Duration::from_millis(ms) + Duration::from_secs(5),
+            (Duration::from_millis(ms) + MOVETIME_MARGIN).min(super::SEARCH_TIME_CAP),
         )
     } else if let Some(n) = l.nodes {
-        (format!("go nodes {n}"), Duration::from_secs(60))
+        (format!("go nodes {n}"), DEPTH_SEARCH_DEADLINE)
     } else {
         (
-            format!("go depth {}", l.depth.unwrap_or(8)),
-            Duration::from_secs(120),
+            format!("go depth {}", l.depth.unwrap_or(DEFAULT_DEPTH)),
+            DEPTH_SEARCH_DEADLINE,
         )
     }
 }
@@ -253,8 +313,32 @@ impl<T: Transport> Engine for UciEngine<T> {
             nodes: 0,
             time_ms: 0,
         };
+        // One deadline for the whole search, however much the engine prints
+        // meanwhile; then `stop`, and a short grace for its `bestmove`.
+        let t0 = std::time::Instant::now();
+        let mut deadline = t0 + timeout;
+        let mut stopped = false;
         loop {
-            let l = self.io.recv(timeout, "bestmove")?;
+            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            let l = match self.io.recv(left, "bestmove") {
+                Ok(l) => l,
+                Err(EngineError::Timeout { .. }) if !stopped => {
+                    self.io.send("stop")?;
+                    stopped = true;
+                    deadline = std::time::Instant::now() + STOP_GRACE;
+                    continue;
+                }
+                Err(EngineError::Timeout {
+                    name, waiting_for, ..
+                }) => {
+                    return Err(EngineError::Timeout {
+                        name,
+                        waiting_for,
+                        seconds: t0.elapsed().as_secs_f64(),
+                    })
+                }
+                Err(e) => return Err(e),
+            };
             let words: Vec<&str> = l.split_whitespace().collect();
             match words.first() {
                 Some(&"info") => parse_info(&words, &mut info),

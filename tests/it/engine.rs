@@ -167,6 +167,13 @@ fn engine_specs_parse_or_say_why_not() {
         "builtin:depth=x",
         "builtin:speed=3",
         "cecp:/x:Hash=3",
+        "builtin:depth=100000",
+        "builtin:depth=0",
+        "builtin:movetime=99999999999",
+        "uci:/x:Hash=16\ngo infinite",
+        "uci:/x:Hash=16\rx",
+        "uci:/x:Clear Hash value=1",
+        "uci:/x: =1",
     ] {
         assert!(
             bad.parse::<EngineSpec>().is_err(),
@@ -368,4 +375,86 @@ fn gnuchess_over_cecp_plays_the_builtin() {
         .open()
         .unwrap();
     short_game(me, gnu, 24);
+}
+
+/// A hostile engine: a shell script in the test's temporary folder.
+fn script_engine(name: &str, body: &str) -> std::path::PathBuf {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("hostile-engines");
+    std::fs::create_dir_all(&dir).expect("a folder");
+    let p = dir.join(name);
+    std::fs::write(&p, format!("#!/bin/sh\n{body}\n")).expect("script written");
+    std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o755)).expect("executable");
+    p
+}
+
+/// Engines that print without newlines, flood `info` and never answer, or
+/// hang: each is a clear error within seconds, with bounded memory.
+#[test]
+fn hostile_engines_fail_within_seconds() {
+    let no_newlines = script_engine(
+        "no-newlines",
+        "while :; do printf xxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxx; done",
+    );
+    let t0 = std::time::Instant::now();
+    let e = UciEngine::start(&no_newlines, &[], Limits::default())
+        .err()
+        .expect("refused");
+    assert!(e.to_string().contains("longer than 64 KiB"), "{e}");
+    assert!(t0.elapsed() < Duration::from_secs(5), "{:?}", t0.elapsed());
+
+    let flood = script_engine(
+        "info-flood",
+        r#"while read -r l; do case "$l" in
+  uci) echo "id name Flood"; echo uciok;;
+  isready) echo readyok;;
+  go*) while :; do echo "info depth 1 score cp 0 nodes 1"; done;;
+esac; done"#,
+    );
+    let mut e = UciEngine::start(&flood, &[], Limits::default()).expect("handshake");
+    let t0 = std::time::Instant::now();
+    let err = e
+        .best_move(
+            &Chess::default(),
+            &[],
+            &Limits {
+                movetime_ms: Some(200),
+                ..Limits::default()
+            },
+        )
+        .expect_err("no bestmove ever");
+    assert!(matches!(err, EngineError::Timeout { .. }), "{err}");
+    let took = t0.elapsed();
+    assert!(
+        took >= Duration::from_millis(2200) && took < Duration::from_secs(6),
+        "one deadline for the whole search, then stop and a short grace: {took:?}"
+    );
+
+    let mute = script_engine("mute", "while read -r l; do :; done");
+    let t0 = std::time::Instant::now();
+    let e = UciEngine::start(&mute, &[], Limits::default())
+        .err()
+        .expect("no uciok");
+    assert!(matches!(e, EngineError::Timeout { .. }), "{e}");
+    assert!(t0.elapsed() < Duration::from_secs(12), "{:?}", t0.elapsed());
+}
+
+/// The built-in engine at the largest depth still answers within the cap.
+#[test]
+fn the_builtin_search_is_bounded_in_time() {
+    let mut e = Builtin::new(Limits::default());
+    let t0 = std::time::Instant::now();
+    let r = e
+        .best_move(
+            &Chess::default(),
+            &[],
+            &Limits {
+                depth: Some(64),
+                movetime_ms: Some(300),
+                ..Limits::default()
+            },
+        )
+        .expect("a move");
+    assert!(Chess::default().is_legal(r.mv));
+    assert!(t0.elapsed() < Duration::from_secs(3), "{:?}", t0.elapsed());
 }
