@@ -929,6 +929,14 @@ fn robix_command(
     };
     match result {
         Ok(()) => Ok(ExitCode::SUCCESS),
+        // `robix … --driver print | head`: the reader has all it wanted.
+        Err(e)
+            if e.code == 510
+                && e.message.contains("standard output")
+                && e.message.contains("os error 32") =>
+        {
+            Ok(ExitCode::SUCCESS)
+        }
         Err(e) => {
             eprintln!(
                 "{}:{}:{}: error {}: {} (at {:?})",

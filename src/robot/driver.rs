@@ -55,22 +55,34 @@ impl ServoDriver for RecordingDriver {
     }
 }
 
-/// Prints the native command stream, one command per line.
+/// Prints the native command stream, one command per line. A closed
+/// standard output (`| head -1`) is a port error, not a panic.
 #[derive(Debug, Default)]
 pub struct PrintDriver;
 
+impl PrintDriver {
+    fn line(text: &str) -> Result<(), DriverError> {
+        use std::io::Write;
+        let mut out = std::io::stdout().lock();
+        writeln!(out, "{text}")
+            .and_then(|_| out.flush())
+            .map_err(|e| DriverError::Port {
+                port: "standard output".into(),
+                message: e.to_string(),
+            })
+    }
+}
+
 impl ServoDriver for PrintDriver {
     fn send(&mut self, native: &str) -> Result<(), DriverError> {
-        println!("{native}");
-        Ok(())
+        PrintDriver::line(native)
     }
     fn wait_motion(&mut self) -> Result<(), DriverError> {
-        println!("# (wait for motion)");
-        Ok(())
+        PrintDriver::line("# (wait for motion)")
     }
     fn pause(&mut self, seconds: f64) -> Result<(), DriverError> {
         if seconds > 0.0 {
-            println!("# (pause {seconds:.1} s)");
+            PrintDriver::line(&format!("# (pause {seconds:.1} s)"))?;
         }
         Ok(())
     }

@@ -139,6 +139,8 @@ pub struct ControllerBox {
     frame_s: f64,
     /// Time since the last frame update, seconds.
     phase_s: f64,
+    /// A jump set a set-point the servos have not been given yet.
+    unsent: bool,
 }
 
 /// What a caller asked a channel to do.
@@ -164,6 +166,7 @@ impl ControllerBox {
                 .collect(),
             frame_s,
             phase_s: 0.0,
+            unsent: false,
         }
     }
 
@@ -204,9 +207,10 @@ impl ControllerBox {
             .map_or(0.0, |c| c.profile.map_or(c.position, |(p, _)| p.end))
     }
 
-    /// Whether any channel is still running a profile.
+    /// Whether any channel is still running a profile, or a jump's new
+    /// set-point has not reached its servo yet.
     pub fn is_moving(&self) -> bool {
-        self.channels.iter().any(|c| c.profile.is_some())
+        self.unsent || self.channels.iter().any(|c| c.profile.is_some())
     }
 
     fn clamp(&mut self, t: Target) -> f64 {
@@ -246,6 +250,7 @@ impl ControllerBox {
             let c = &mut self.channels[t.channel];
             c.profile = None;
             c.position = end;
+            self.unsent = true;
         }
     }
 
@@ -258,6 +263,8 @@ impl ControllerBox {
 
     /// Advances the box's clock by `dt`; returns true when a frame update happened.
     pub fn step(&mut self, dt: f64) -> bool {
+        // The arm hands every set-point to its servo after each step.
+        self.unsent = false;
         self.phase_s += dt;
         if self.phase_s + 1e-12 < self.frame_s {
             return false;

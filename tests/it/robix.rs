@@ -164,3 +164,84 @@ fn the_twin_driver_moves_the_servos_and_honours_wait() {
     assert_eq!(world.arm.commanded_units(4), 300.0);
     assert!(!world.arm.is_moving());
 }
+
+/// Runaway scripts end with a clear error in well under a second: an empty
+/// or wait-only macro repeated forever, thousands of chained macros, a
+/// chain deeper than the controller allows.
+#[test]
+fn runaway_scripts_end_with_a_budget_error() {
+    let t0 = std::time::Instant::now();
+    let run = |script: &str| {
+        let mut interp = Interpreter::new(Dialect::Lpt);
+        interp.command_budget = 100_000;
+        interp
+            .run(script, &mut RecordingDriver::default())
+            .expect_err("refused")
+            .code
+    };
+    assert_eq!(run("macro m\nend\nm 0\n"), 511, "an empty body forever");
+    assert_eq!(run("macro m\n pause 0\nend\nm 0\n"), 511, "pause 0 forever");
+    let mut interp = Interpreter::new(Dialect::Lpt);
+    assert_eq!(
+        interp
+            .run(
+                "macro m\n pause 10\nend\nm 0\n",
+                &mut RecordingDriver::default()
+            )
+            .expect_err("refused")
+            .code,
+        512,
+        "pauses beyond the wait budget"
+    );
+    // 4,000 chained macros, each calling the next twice: linear to check,
+    // too deep to run.
+    let mut chain = String::new();
+    for i in 0..4000 {
+        chain.push_str(&format!("macro m{i}\n m{} 2\nend\n", i + 1));
+    }
+    chain.push_str("macro m4000\n move 1 by 1\nend\nm0 1\n");
+    assert_eq!(run(&chain), 513, "nested too deeply");
+    // 100,000 macros in a chain: no stack overflow.
+    let mut long = String::new();
+    for i in 0..100_000 {
+        long.push_str(&format!("macro n{i}\n n{}\nend\n", i + 1));
+    }
+    long.push_str("macro n100000\n move 1 by 1\nend\nn0\n");
+    assert_eq!(run(&long), 513);
+    // A legal chain 64 deep runs.
+    let mut ok = String::new();
+    for i in 0..63 {
+        ok.push_str(&format!("macro k{i}\n k{}\nend\n", i + 1));
+    }
+    ok.push_str("macro k63\n move 1 by 1\nend\nk0\n");
+    let mut d = RecordingDriver::default();
+    Interpreter::new(Dialect::Lpt)
+        .run(&ok, &mut d)
+        .expect("64 deep runs");
+    assert_eq!(d.commands, ["move 1 by 1"]);
+    assert_eq!(run("macro a\n b\nend\nmacro b\n a\nend\na\n"), 504);
+    assert!(
+        t0.elapsed() < std::time::Duration::from_secs(10),
+        "{:?}",
+        t0.elapsed()
+    );
+}
+
+/// `pause 0` after a `jump` or a `restart` waits for the servos to get there.
+#[test]
+fn wait_after_a_jump_waits_for_the_servos() {
+    let scene = default_scene();
+    for script in [
+        "jump 1 to 600\npause 0\n",
+        "move 1 to 600\npause 0\nrestart\npause 0\n",
+    ] {
+        let mut world = World::new(&scene, &shakmaty::Board::default(), 1);
+        let t0 = world.clock.now_s();
+        {
+            let mut d = SimDriver::new(&mut world);
+            Interpreter::new(Dialect::Lpt).run(script, &mut d).unwrap();
+        }
+        assert!(world.clock.now_s() - t0 > 0.1, "{script:?}: time passed");
+        assert!(!world.arm.is_moving(), "{script:?}: the servos arrived");
+    }
+}

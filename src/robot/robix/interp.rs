@@ -41,16 +41,28 @@ impl Default for ServoState {
     }
 }
 
+/// The deepest chain of macro calls a script may make (a macro calling a
+/// macro calling …); deeper is error 513 before anything runs.
+pub const MAX_MACRO_DEPTH: usize = 64;
+
 /// The interpreter.
 #[derive(Debug, Clone)]
 pub struct Interpreter {
     pub dialect: Dialect,
     /// Refuse targets beyond the limits (error 102) instead of clamping.
     pub strict_limits: bool,
-    /// Native commands one run may issue (guards macros repeated forever).
+    /// Statements one run may execute, every macro iteration and `wait`
+    /// counted (guards macros repeated forever, empty ones included): 511.
     pub command_budget: u64,
+    /// Seconds of `wait` one run may ask for in all: 512.
+    pub wait_budget_s: f64,
+    /// Wall-clock time one run may take (a script that keeps a real or a
+    /// simulated arm busy forever): 512.
+    pub wall_budget: std::time::Duration,
     servos: Vec<ServoState>,
     issued: u64,
+    waited_s: f64,
+    started: Option<std::time::Instant>,
 }
 
 impl Interpreter {
@@ -59,9 +71,25 @@ impl Interpreter {
             dialect,
             strict_limits: false,
             command_budget: 10_000_000,
+            wait_budget_s: 600.0,
+            wall_budget: std::time::Duration::from_secs(600),
             servos: vec![ServoState::default(); dialect.max_servo() as usize],
             issued: 0,
+            waited_s: 0.0,
+            started: None,
         }
+    }
+
+    /// Counts one executed statement against the budgets.
+    fn spend(&mut self, s: &Stmt, token: &str) -> Result<(), RobixError> {
+        self.issued += 1;
+        if self.issued > self.command_budget {
+            return Err(RobixError::at(511, s.line, s.column, token));
+        }
+        if self.issued % 1024 == 0 && self.started.is_some_and(|t| t.elapsed() > self.wall_budget) {
+            return Err(RobixError::at(512, s.line, s.column, token));
+        }
+        Ok(())
     }
 
     /// The host's view of servo `n` (1-based).
@@ -84,6 +112,8 @@ impl Interpreter {
         let stmts = self.check(script)?;
         let macros = collect_macros(&stmts);
         self.issued = 0;
+        self.waited_s = 0.0;
+        self.started = Some(std::time::Instant::now());
         for s in &stmts {
             self.exec(s, &macros, driver)?;
         }
@@ -98,11 +128,8 @@ impl Interpreter {
         let toks = lexer::tokenize(script)?;
         let stmts = parser::parse(&toks, self.dialect)?;
         let macros = collect_macros(&stmts);
-        // Calls to unknown macros, and recursion (direct or indirect).
-        for (name, body) in &macros {
-            let mut stack = vec![name.clone()];
-            check_calls(body, &macros, &mut stack)?;
-        }
+        // Calls to unknown macros, recursion (direct or indirect), nesting.
+        check_calls(&macros)?;
         for s in &stmts {
             if let Command::Call { name, .. } = &s.command {
                 if !macros.contains_key(name) {
@@ -130,13 +157,13 @@ impl Interpreter {
                     if *repeat > 0 && k >= *repeat as i64 {
                         break;
                     }
+                    // Every iteration counts, so an empty body repeated
+                    // forever ends too.
+                    self.spend(s, name)?;
                     for b in body {
                         self.exec(b, macros, driver)?;
                     }
                     k += 1;
-                    if self.issued > self.command_budget {
-                        return Err(RobixError::at(511, s.line, s.column, name));
-                    }
                 }
                 Ok(())
             }
@@ -148,16 +175,18 @@ impl Interpreter {
                     column: s.column,
                     token: "wait".into(),
                 };
+                self.spend(s, "wait")?;
+                self.waited_s += *tenths as f64 * 0.1;
+                if self.waited_s > self.wait_budget_s {
+                    return Err(RobixError::at(512, s.line, s.column, "wait"));
+                }
                 driver.wait_motion().map_err(port)?;
                 driver.pause(*tenths as f64 * 0.1).map_err(port)
             }
             cmd => {
                 self.apply(cmd, s)?;
-                self.issued += 1;
-                if self.issued > self.command_budget {
-                    return Err(RobixError::at(511, s.line, s.column, &cmd.to_string()));
-                }
                 let text = cmd.to_string();
+                self.spend(s, &text)?;
                 driver.send(&text).map_err(|e| RobixError {
                     code: 510,
                     message: e.to_string(),
@@ -247,22 +276,65 @@ fn collect_macros(stmts: &[Stmt]) -> BTreeMap<String, Vec<Stmt>> {
     m
 }
 
-fn check_calls(
-    body: &[Stmt],
-    macros: &BTreeMap<String, Vec<Stmt>>,
-    stack: &mut Vec<String>,
-) -> Result<(), RobixError> {
-    for s in body {
-        if let Command::Call { name, .. } = &s.command {
-            if stack.contains(name) {
-                return Err(RobixError::at(504, s.line, s.column, name));
+/// Checks every macro's calls in one pass over the call graph (each macro
+/// visited once, iteratively, so thousands of macros check in linear time
+/// and no chain overflows the stack): unknown macros (104), recursion
+/// (504), chains deeper than [`MAX_MACRO_DEPTH`] (513).
+fn check_calls(macros: &BTreeMap<String, Vec<Stmt>>) -> Result<(), RobixError> {
+    #[derive(Clone, Copy)]
+    enum Mark {
+        Open,
+        /// Done: the deepest chain of calls below it, this macro included.
+        Depth(usize),
+    }
+    let mut marks: BTreeMap<&str, Mark> = BTreeMap::new();
+    for root in macros.keys() {
+        if marks.contains_key(root.as_str()) {
+            continue;
+        }
+        // Frames: (macro, index of the next statement of its body to look at, deepest so far).
+        let mut stack: Vec<(&str, usize, usize)> = vec![(root.as_str(), 0, 0)];
+        marks.insert(root.as_str(), Mark::Open);
+        while let Some(top) = stack.last_mut() {
+            let (name, i, deepest) = *top;
+            let body = &macros[name];
+            let Some(st) = body.get(i) else {
+                let depth = deepest + 1;
+                marks.insert(name, Mark::Depth(depth));
+                stack.pop();
+                if let Some(parent) = stack.last_mut() {
+                    parent.2 = parent.2.max(depth);
+                }
+                continue;
+            };
+            top.1 += 1;
+            let Command::Call { name: callee, .. } = &st.command else {
+                continue;
+            };
+            let Some((key, _)) = macros.get_key_value(callee) else {
+                return Err(RobixError::at(104, st.line, st.column, callee));
+            };
+            match marks.get(key.as_str()) {
+                Some(Mark::Open) => return Err(RobixError::at(504, st.line, st.column, callee)),
+                Some(Mark::Depth(d)) => {
+                    let d = *d;
+                    if let Some(t) = stack.last_mut() {
+                        t.2 = t.2.max(d);
+                    }
+                }
+                None => {
+                    if stack.len() >= MAX_MACRO_DEPTH {
+                        return Err(RobixError::at(513, st.line, st.column, callee));
+                    }
+                    marks.insert(key.as_str(), Mark::Open);
+                    stack.push((key.as_str(), 0, 0));
+                }
             }
-            let inner = macros
-                .get(name)
-                .ok_or_else(|| RobixError::at(104, s.line, s.column, name))?;
-            stack.push(name.clone());
-            check_calls(inner, macros, stack)?;
-            stack.pop();
+            if let Some(Mark::Depth(d)) = marks.get(key.as_str()) {
+                if stack.len() + d > MAX_MACRO_DEPTH {
+                    return Err(RobixError::at(513, st.line, st.column, callee));
+                }
+            }
         }
     }
     Ok(())

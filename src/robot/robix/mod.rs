@@ -55,6 +55,8 @@ pub fn message(code: u16) -> &'static str {
         505 => "Please use 'wait'. 'wait' replaces 'pause'.",
         510 => "The controller port failed.",
         511 => "Macro repeats exceeded the run's command budget.",
+        512 => "The run exceeded its time budget (wait or wall clock).",
+        513 => "Macro calls are nested too deeply.",
         _ => "Unknown error.",
     }
 }
