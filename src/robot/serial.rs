@@ -14,8 +14,8 @@
 //! [`Encoder`]. Every read has a timeout; a port that is missing, times out or
 //! drops mid-move is a [`DriverError::Port`] naming the port.
 
-use std::io::{BufRead, BufReader, Write};
-use std::time::Duration;
+use std::io::{Read, Write};
+use std::time::{Duration, Instant};
 
 use super::driver::{DriverError, ServoDriver};
 
@@ -72,11 +72,17 @@ impl Default for SerialSettings {
     }
 }
 
+/// The longest reply line read; longer is garbage (a wrong baud rate, or
+/// not a controller at all).
+pub const MAX_REPLY_BYTES: usize = 256;
+
 /// The real controller on a serial port.
 pub struct SerialDriver<E: Encoder = LineEncoder> {
     port_name: String,
     writer: Box<dyn serialport::SerialPort>,
-    reader: BufReader<Box<dyn serialport::SerialPort>>,
+    reader: Box<dyn serialport::SerialPort>,
+    /// Bytes read past the last reply line.
+    pending: Vec<u8>,
     encoder: E,
     settings: SerialSettings,
     /// Sleeps for `pause` (injected so tests need not wait in real time).
@@ -120,7 +126,8 @@ impl<E: Encoder> SerialDriver<E> {
         Ok(SerialDriver {
             port_name: port.to_string(),
             writer: p,
-            reader: BufReader::new(r),
+            reader: r,
+            pending: Vec::new(),
             encoder,
             settings,
             sleep: std::thread::sleep,
@@ -139,25 +146,63 @@ impl<E: Encoder> SerialDriver<E> {
             .write_all(bytes)
             .and_then(|_| self.writer.flush())
             .map_err(|e| self.port_err(format!("write of {what:?} failed: {e}")))?;
-        self.reader
-            .get_mut()
-            .set_timeout(timeout)
-            .map_err(|e| self.port_err(format!("cannot set timeout: {e}")))?;
-        let mut line = String::new();
-        match self.reader.read_line(&mut line) {
-            Ok(0) => Err(self.port_err(format!("the controller went away during {what:?}"))),
-            Ok(_) => self
-                .encoder
-                .reply(&line)
-                .map_err(|message| DriverError::Refused {
-                    command: what.to_string(),
-                    message,
-                }),
-            Err(e) if e.kind() == std::io::ErrorKind::TimedOut => Err(self.port_err(format!(
-                "no reply to {what:?} within {:.1} s",
-                timeout.as_secs_f64()
-            ))),
-            Err(e) => Err(self.port_err(format!("read after {what:?} failed: {e}"))),
+        let line = self.read_reply(Instant::now() + timeout, what, timeout)?;
+        self.encoder
+            .reply(&line)
+            .map_err(|message| DriverError::Refused {
+                command: what.to_string(),
+                message,
+            })
+    }
+
+    /// One reply line, whole, before `deadline`: a peer that trickles bytes
+    /// or never sends a newline cannot hold the host past it.
+    fn read_reply(
+        &mut self,
+        deadline: Instant,
+        what: &str,
+        timeout: Duration,
+    ) -> Result<String, DriverError> {
+        let mut chunk = [0u8; 64];
+        loop {
+            if let Some(end) = self.pending.iter().position(|b| *b == b'\n') {
+                let line: Vec<u8> = self.pending.drain(..=end).collect();
+                return Ok(String::from_utf8_lossy(&line).trim().to_string());
+            }
+            if self.pending.len() > MAX_REPLY_BYTES {
+                let shown = String::from_utf8_lossy(&self.pending[..32]).into_owned();
+                self.pending.clear();
+                return Err(self.port_err(format!(
+                    "the reply to {what:?} is over {MAX_REPLY_BYTES} bytes with no line end ({shown:?}…): wrong baud rate or protocol?"
+                )));
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Err(self.port_err(format!(
+                    "no whole reply to {what:?} within {:.1} s{}",
+                    timeout.as_secs_f64(),
+                    if self.pending.is_empty() {
+                        String::new()
+                    } else {
+                        format!(
+                            " (got {:?} and no line end)",
+                            String::from_utf8_lossy(&self.pending)
+                        )
+                    }
+                )));
+            }
+            self.reader
+                .set_timeout(left)
+                .map_err(|e| self.port_err(format!("cannot set timeout: {e}")))?;
+            match self.reader.read(&mut chunk) {
+                Ok(0) => {
+                    return Err(self.port_err(format!("the controller went away during {what:?}")))
+                }
+                Ok(n) => self.pending.extend_from_slice(&chunk[..n]),
+                Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {}
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(self.port_err(format!("read after {what:?} failed: {e}"))),
+            }
         }
     }
 }

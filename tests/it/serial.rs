@@ -143,3 +143,54 @@ fn a_controller_that_drops_out_mid_move_is_a_clear_error() {
     );
     assert!(e.message.contains(&path), "{e}");
 }
+
+/// A peer that trickles a byte every 300 ms, one that sends bytes without
+/// a line end, and one that sends a flood of garbage: each is a clear error
+/// within the reply deadline (0.8 s here), not per byte.
+#[test]
+fn a_trickling_or_garbage_peer_is_cut_off_at_the_reply_deadline() {
+    for (what, peer) in [
+        ("trickle", 0usize),
+        ("no line end", 1),
+        ("garbage flood", 2),
+    ] {
+        let (master, _slave, path) = pty();
+        let mut out = master.try_clone().unwrap();
+        let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let stop2 = stop.clone();
+        let h = std::thread::spawn(move || {
+            let _keep = master;
+            let start = std::time::Instant::now();
+            while !stop2.load(std::sync::atomic::Ordering::Relaxed)
+                && start.elapsed() < std::time::Duration::from_secs(10)
+            {
+                let r = match peer {
+                    0 => out.write_all(b"o"),
+                    1 => out.write_all(b"okay, almost"),
+                    _ => out.write_all(&[0xA5; 64]),
+                };
+                if r.is_err() {
+                    return;
+                }
+                std::thread::sleep(std::time::Duration::from_millis(if peer == 2 {
+                    5
+                } else {
+                    300
+                }));
+            }
+        });
+        let mut d = SerialDriver::open(&path, settings()).unwrap();
+        let t0 = std::time::Instant::now();
+        let e = d.send("move 1 to 10").unwrap_err();
+        let took = t0.elapsed();
+        stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        drop(d);
+        h.join().unwrap();
+        assert!(matches!(e, DriverError::Port { .. }), "{what}: {e}");
+        assert!(e.to_string().contains(&path), "{what}: {e}");
+        assert!(
+            took < std::time::Duration::from_millis(1500),
+            "{what}: cut off at the deadline, took {took:?}: {e}"
+        );
+    }
+}
