@@ -15,6 +15,9 @@ use marineblue::scene::{Scene, SceneError};
     about = "Digital twin of the MarineBlue chess robot"
 )]
 struct Cli {
+    /// Show the graphics stack's own messages (hidden by default).
+    #[arg(long, global = true)]
+    verbose: bool,
     #[command(subcommand)]
     command: Command,
 }
@@ -23,13 +26,15 @@ struct Cli {
 enum Command {
     /// Play a game in the twin: the simulated human against the robot.
     Play {
-        #[arg(long, default_value = marineblue::scene::DEFAULT_SCENE_PATH)]
-        scene: PathBuf,
+        /// The scene (default scenes/marineblue.toml; with --resume, the game's Scene tag).
+        #[arg(long)]
+        scene: Option<PathBuf>,
+        /// With --resume, the game's Seed tag unless given.
         #[arg(long)]
         seed: Option<u64>,
-        /// white or black.
-        #[arg(long, default_value = "black")]
-        robot_color: String,
+        /// white or black (default black; with --resume, the game's RobotColor tag).
+        #[arg(long)]
+        robot_color: Option<String>,
         #[arg(long, default_value = "builtin")]
         robot_engine: String,
         /// engine:SPEC or random.
@@ -264,6 +269,7 @@ enum SceneCommand {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    marineblue::render::set_verbose(cli.verbose);
     match run(cli) {
         Ok(code) => code,
         Err(e) => {
@@ -320,24 +326,24 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             intrude,
             json,
         } => {
-            let (out, resume) = match resume {
+            let (out, resume, scene, seed, robot_color) = match resume {
                 Some(dir) => {
-                    let path = dir.join("game.pgn");
-                    let text = marineblue::files::read_text_bounded(
-                        &path,
-                        marineblue::files::MAX_PGN_BYTES,
+                    let r = resume_record(&dir, scene, seed, robot_color)?;
+                    (
+                        dir,
+                        Some((r.start, r.moves)),
+                        r.scene,
+                        r.seed,
+                        r.robot_color,
                     )
-                    .with_context(|| format!("--resume: cannot read {}", path.display()))?;
-                    let g = marineblue::pgn::parse(&text)
-                        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?
-                        .into_iter()
-                        .next()
-                        .ok_or_else(|| {
-                            anyhow::anyhow!("{}: no game in the file", path.display())
-                        })?;
-                    (dir, Some((g.start, g.moves)))
                 }
-                None => (out, None),
+                None => (
+                    out,
+                    None,
+                    scene.unwrap_or_else(|| marineblue::scene::DEFAULT_SCENE_PATH.into()),
+                    seed,
+                    robot_color.unwrap_or_else(|| "black".into()),
+                ),
             };
             let scene_path = scene.display().to_string();
             let scene = load_scene(&scene)?;
@@ -381,15 +387,12 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             let scene = load_scene(&scene)?;
             let text = marineblue::files::read_text_bounded(&pgn, marineblue::files::MAX_PGN_BYTES)
                 .with_context(|| format!("cannot read {}", pgn.display()))?;
-            let games = marineblue::pgn::parse(&text)
-                .map_err(|e| anyhow::anyhow!("{}: {e}", pgn.display()))?;
-            let g = games.get(game.wrapping_sub(1)).ok_or_else(|| {
-                anyhow::anyhow!(
-                    "{}: --game {game}: the file has {} games",
-                    pgn.display(),
-                    games.len()
-                )
-            })?;
+            let read = marineblue::pgn::parse_lenient(&text);
+            for e in &read.skipped {
+                eprintln!("warning: {}: skipped {e}", pgn.display());
+            }
+            let g = marineblue::pgn::Game::numbered(&read, game)
+                .map_err(|e| anyhow::anyhow!("{}: --game {game}: {e}", pgn.display()))?;
             let robot_color = parse_color("--robot-color", &robot_color)?;
             let cfg = marineblue::game::GameConfig {
                 seed: seed.unwrap_or(scene.seed),
@@ -950,6 +953,79 @@ fn robix_command(
             Ok(ExitCode::from(1))
         }
     }
+}
+
+/// What `--resume DIR` continues: the game in DIR/game.pgn, on the scene,
+/// seed and colour its tags name (flags that say otherwise are refused).
+struct Resumed {
+    start: shakmaty::Chess,
+    moves: Vec<shakmaty::Move>,
+    scene: PathBuf,
+    seed: Option<u64>,
+    robot_color: String,
+}
+
+fn resume_record(
+    dir: &Path,
+    scene: Option<PathBuf>,
+    seed: Option<u64>,
+    robot_color: Option<String>,
+) -> anyhow::Result<Resumed> {
+    let path = dir.join("game.pgn");
+    let text = marineblue::files::read_text_bounded(&path, marineblue::files::MAX_PGN_BYTES)
+        .with_context(|| format!("--resume: cannot read {}", path.display()))?;
+    let g = marineblue::pgn::parse(&text)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?
+        .into_iter()
+        .next()
+        .ok_or_else(|| anyhow::anyhow!("{}: no game in the file", path.display()))?;
+    let result = g.tag("Result").unwrap_or(g.result.as_str());
+    if result != "*" {
+        anyhow::bail!(
+            "{}: the game is over ({result}): nothing to resume (start a new one with --out)",
+            path.display()
+        );
+    }
+    let conflict = |flag: &str, given: &str, tag: &str| {
+        anyhow::anyhow!(
+            "--resume {}: the game was played with {flag} {tag}, not {given} (leave {flag} out to continue it)",
+            dir.display()
+        )
+    };
+    let scene = match (scene, g.tag("Scene")) {
+        (Some(s), Some(t)) if s != Path::new(t) => {
+            return Err(conflict("--scene", &s.display().to_string(), t))
+        }
+        (Some(s), _) => s,
+        (None, Some(t)) => PathBuf::from(t),
+        (None, None) => marineblue::scene::DEFAULT_SCENE_PATH.into(),
+    };
+    let tag_seed =
+        match g.tag("Seed") {
+            Some(t) => Some(t.parse::<u64>().map_err(|_| {
+                anyhow::anyhow!("{}: Seed tag {t:?} is not a number", path.display())
+            })?),
+            None => None,
+        };
+    let seed = match (seed, tag_seed) {
+        (Some(s), Some(t)) if s != t => {
+            return Err(conflict("--seed", &s.to_string(), &t.to_string()))
+        }
+        (s, t) => s.or(t),
+    };
+    let robot_color = match (robot_color, g.tag("RobotColor")) {
+        (Some(c), Some(t)) if c != t => return Err(conflict("--robot-color", &c, t)),
+        (Some(c), _) => c,
+        (None, Some(t)) => t.to_string(),
+        (None, None) => "black".into(),
+    };
+    Ok(Resumed {
+        start: g.start,
+        moves: g.moves,
+        scene,
+        seed,
+        robot_color,
+    })
 }
 
 fn print_report(report: &marineblue::game::Report, out: &Path, json: bool) -> anyhow::Result<()> {

@@ -7,6 +7,8 @@ use shakmaty::{san::San, CastlingMode, Chess, Move, Position};
 /// One game of a PGN file.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Game {
+    /// Its place in the file, from 1 (skipped games count).
+    pub number: usize,
     pub tags: Vec<(String, String)>,
     /// The moves, validated against the rules from the start (or `FEN` tag).
     pub moves: Vec<Move>,
@@ -16,6 +18,23 @@ pub struct Game {
 }
 
 impl Game {
+    /// The game numbered `n` (from 1) of a lenient read, or why there is none.
+    ///
+    /// # Errors
+    /// The game was skipped (its error), or the text has fewer games.
+    pub fn numbered(read: &Parsed, n: usize) -> Result<&Game, String> {
+        if let Some(g) = read.games.iter().find(|g| g.number == n) {
+            return Ok(g);
+        }
+        if let Some(e) = read.skipped.iter().find(|e| e.game == n) {
+            return Err(format!("game {n} cannot be read: {e}"));
+        }
+        Err(format!(
+            "no game {n}: the text has {} games",
+            read.games.len() + read.skipped.len()
+        ))
+    }
+
     pub fn tag(&self, name: &str) -> Option<&str> {
         self.tags
             .iter()
@@ -42,89 +61,212 @@ pub struct PgnError {
     pub message: String,
 }
 
-/// Parses every game of a PGN text.
+/// Parses every game of a PGN text; the first game that cannot be read is
+/// the error.
 ///
 /// # Errors
-/// A malformed tag, an unreadable or illegal move (with the game number and line).
+/// A malformed tag, an unreadable or illegal move, an unclosed comment or
+/// variation (with the game number and line).
 pub fn parse(text: &str) -> Result<Vec<Game>, PgnError> {
-    let mut games = Vec::new();
-    let mut tags: Vec<(String, String)> = Vec::new();
-    let mut tokens: Vec<(usize, String)> = Vec::new();
-    let mut in_comment = false;
-    let flush = |tags: &mut Vec<(String, String)>,
-                 tokens: &mut Vec<(usize, String)>,
-                 games: &mut Vec<Game>|
-     -> Result<(), PgnError> {
-        if tags.is_empty() && tokens.is_empty() {
-            return Ok(());
+    let read = parse_lenient(text);
+    match read.skipped.into_iter().next() {
+        Some(e) => Err(e),
+        None => Ok(read.games),
+    }
+}
+
+/// What a lenient read found: the games it could read, and why it skipped
+/// the others.
+#[derive(Debug, Clone, Default)]
+pub struct Parsed {
+    pub games: Vec<Game>,
+    pub skipped: Vec<PgnError>,
+}
+
+/// The most games one text may hold (a large database is a few thousand).
+pub const MAX_GAMES: usize = 100_000;
+
+/// Parses every game it can: a game with an error is skipped (and said
+/// why), and reading goes on at the next game. A game ends at its result
+/// token (a following game may have no tags) or at the next tag section;
+/// an `[Event` line ends an unclosed comment or variation, which is that
+/// game's error.
+pub fn parse_lenient(text: &str) -> Parsed {
+    let mut out = Parsed::default();
+    let mut g = Chunk::default();
+    let mut ordinal = 1usize;
+    let flush = |g: &mut Chunk, out: &mut Parsed, ordinal: &mut usize| {
+        let chunk = std::mem::take(g);
+        if chunk.is_empty() {
+            return;
         }
-        let n = games.len() + 1;
-        let g = build(n, std::mem::take(tags), std::mem::take(tokens))?;
-        games.push(g);
-        Ok(())
+        let n = *ordinal;
+        *ordinal += 1;
+        if out.games.len() + out.skipped.len() >= MAX_GAMES {
+            if out
+                .skipped
+                .last()
+                .is_none_or(|e| !e.message.contains("more than"))
+            {
+                out.skipped.push(PgnError {
+                    game: n,
+                    line: chunk.first_line,
+                    message: format!("more than {MAX_GAMES} games: the rest is not read"),
+                });
+            }
+            return;
+        }
+        let r = match chunk.error {
+            Some((line, message)) => Err(PgnError {
+                game: n,
+                line,
+                message,
+            }),
+            None => build(n, chunk.tags, chunk.tokens),
+        };
+        match r {
+            Ok(game) => out.games.push(game),
+            Err(e) => out.skipped.push(e),
+        }
     };
     for (i, raw) in text.lines().enumerate() {
         let line_no = i + 1;
         let line = raw.trim();
-        if !in_comment && line.starts_with('[') {
-            if !tokens.is_empty() {
-                flush(&mut tags, &mut tokens, &mut games)?;
+        if line.starts_with("[Event ") && (g.comment_from.is_some() || !g.variations.is_empty()) {
+            let (what, at) = match g.comment_from {
+                Some(at) => ("comment {", at),
+                None => ("variation (", g.variations[0]),
+            };
+            g.fail(
+                line_no,
+                format!("unclosed {what} from line {at}: the game is skipped"),
+            );
+            g.comment_from = None;
+            g.variations.clear();
+        }
+        if g.comment_from.is_none() && line.starts_with('[') {
+            if !g.tokens.is_empty() || g.ended {
+                flush(&mut g, &mut out, &mut ordinal);
             }
+            g.touch(line_no);
             let inner = line.trim_start_matches('[').trim_end_matches(']');
-            let (key, rest) = inner.split_once(' ').ok_or_else(|| PgnError {
-                game: games.len() + 1,
-                line: line_no,
-                message: format!("malformed tag {line:?}"),
-            })?;
-            let value = rest.trim().trim_matches('"').replace("\\\"", "\"");
-            tags.push((key.to_string(), value));
+            match inner.split_once(' ') {
+                Some((key, rest)) => {
+                    let value = rest.trim().trim_matches('"').replace("\\\"", "\"");
+                    g.tags.push((key.to_string(), value));
+                }
+                None => g.fail(line_no, format!("malformed tag {line:?}")),
+            }
             continue;
         }
         if line.starts_with('%') {
             continue;
         }
         let mut word = String::new();
-        let mut depth = 0usize;
         for ch in line.chars() {
-            if in_comment {
+            if g.comment_from.is_some() {
                 if ch == '}' {
-                    in_comment = false;
+                    g.comment_from = None;
                 }
                 continue;
             }
             match ch {
                 '{' => {
-                    in_comment = true;
-                    push_word(&mut word, &mut tokens, line_no, depth);
+                    g.word(&mut word, line_no, &mut out, &mut ordinal, &flush);
+                    g.comment_from = Some(line_no);
                 }
                 ';' => break,
                 '(' => {
-                    push_word(&mut word, &mut tokens, line_no, depth);
-                    depth += 1;
+                    g.word(&mut word, line_no, &mut out, &mut ordinal, &flush);
+                    g.variations.push(line_no);
                 }
                 ')' => {
-                    push_word(&mut word, &mut tokens, line_no, depth);
-                    depth = depth.saturating_sub(1);
+                    g.word(&mut word, line_no, &mut out, &mut ordinal, &flush);
+                    g.variations.pop();
                 }
-                c if c.is_whitespace() => push_word(&mut word, &mut tokens, line_no, depth),
+                c if c.is_whitespace() => {
+                    g.word(&mut word, line_no, &mut out, &mut ordinal, &flush)
+                }
                 c => word.push(c),
             }
         }
-        push_word(&mut word, &mut tokens, line_no, depth);
+        g.word(&mut word, line_no, &mut out, &mut ordinal, &flush);
     }
-    flush(&mut tags, &mut tokens, &mut games)?;
-    Ok(games)
+    if let Some(at) = g.comment_from {
+        g.fail(
+            at,
+            format!("unclosed comment {{ from line {at} at the end of the text"),
+        );
+    } else if let Some(at) = g.variations.first() {
+        let at = *at;
+        g.fail(
+            at,
+            format!("unclosed variation ( from line {at} at the end of the text"),
+        );
+    }
+    flush(&mut g, &mut out, &mut ordinal);
+    out
 }
 
-fn push_word(word: &mut String, tokens: &mut Vec<(usize, String)>, line: usize, depth: usize) {
-    if !word.is_empty() {
-        if depth == 0 {
-            tokens.push((line, std::mem::take(word)));
-        } else {
-            word.clear();
+/// One game being read.
+#[derive(Default)]
+struct Chunk {
+    tags: Vec<(String, String)>,
+    tokens: Vec<(usize, String)>,
+    first_line: usize,
+    /// The result token was read: more movetext starts another game.
+    ended: bool,
+    comment_from: Option<usize>,
+    /// Lines where the open variations started.
+    variations: Vec<usize>,
+    error: Option<(usize, String)>,
+}
+
+impl Chunk {
+    fn is_empty(&self) -> bool {
+        self.tags.is_empty() && self.tokens.is_empty() && self.error.is_none()
+    }
+
+    fn touch(&mut self, line: usize) {
+        if self.first_line == 0 {
+            self.first_line = line;
         }
     }
+
+    fn fail(&mut self, line: usize, message: String) {
+        self.touch(line);
+        self.error.get_or_insert((line, message));
+    }
+
+    /// Ends the word being read: a token of the main line (variations are
+    /// skipped); movetext after a result token starts the next game.
+    fn word(
+        &mut self,
+        word: &mut String,
+        line: usize,
+        out: &mut Parsed,
+        ordinal: &mut usize,
+        flush: &dyn Fn(&mut Chunk, &mut Parsed, &mut usize),
+    ) {
+        if word.is_empty() {
+            return;
+        }
+        let w = std::mem::take(word);
+        if !self.variations.is_empty() {
+            return;
+        }
+        if self.ended {
+            flush(self, out, ordinal);
+        }
+        self.touch(line);
+        if RESULTS.contains(&w.as_str()) {
+            self.ended = true;
+        }
+        self.tokens.push((line, w));
+    }
 }
+
+const RESULTS: [&str; 4] = ["1-0", "0-1", "1/2-1/2", "*"];
 
 fn build(
     n: usize,
@@ -151,7 +293,7 @@ fn build(
     let mut moves = Vec::new();
     let mut result = String::from("*");
     for (line, tok) in tokens {
-        if ["1-0", "0-1", "1/2-1/2", "*"].contains(&tok.as_str()) {
+        if RESULTS.contains(&tok.as_str()) {
             result = tok;
             break;
         }
@@ -180,11 +322,27 @@ fn build(
         moves.push(m);
     }
     Ok(Game {
+        number: n,
         tags,
         moves,
         start,
         result,
     })
+}
+
+/// The `SetUp` and `FEN` tags of a game that does not start from the
+/// standard position (none when it does).
+pub fn start_tags(start: &Chess) -> Vec<(String, String)> {
+    if *start == Chess::default() {
+        return Vec::new();
+    }
+    vec![
+        ("SetUp".to_string(), "1".to_string()),
+        (
+            "FEN".to_string(),
+            shakmaty::fen::Fen::from_position(start, shakmaty::EnPassantMode::Legal).to_string(),
+        ),
+    ]
 }
 
 /// Writes a game as PGN text (SAN, 80-column movetext).
@@ -242,6 +400,47 @@ mod tests {
     fn illegal_move_names_game_and_line() {
         let e = parse("[Event \"a\"]\n\n1. e4 e5\n2. Ke3 *\n").unwrap_err();
         assert_eq!((e.game, e.line), (1, 4));
+    }
+
+    #[test]
+    fn a_second_game_without_tags_is_its_own_game() {
+        let g = parse("[Event \"a\"]\n\n1. e4 e5 1-0\n\n1. d4 d5 *\n").unwrap();
+        assert_eq!(g.len(), 2);
+        assert_eq!(g[1].moves.len(), 2);
+        assert_eq!(g[1].result, "*");
+    }
+
+    #[test]
+    fn an_unclosed_comment_or_variation_skips_only_its_game() {
+        let text = "[Event \"a\"]\n\n1. e4 {oops e5\n\n[Event \"b\"]\n\n1. d4 d5 *\n[Event \"c\"]\n\n1. c4 (1. e4 e5\n\n[Event \"d\"]\n\n1. Nf3 *\n";
+        let read = parse_lenient(text);
+        assert_eq!(read.games.len(), 2);
+        assert_eq!(read.games[0].tag("Event"), Some("b"));
+        assert_eq!(read.games[1].tag("Event"), Some("d"));
+        assert_eq!(read.skipped.len(), 2, "{:?}", read.skipped);
+        assert_eq!((read.skipped[0].game, read.skipped[0].line), (1, 5));
+        assert!(read.skipped[0]
+            .message
+            .contains("unclosed comment { from line 3"));
+        assert!(read.skipped[1]
+            .message
+            .contains("unclosed variation ( from line 10"));
+        let e = parse(text).unwrap_err();
+        assert_eq!(e.game, 1);
+        let e = parse("1. e4 { never closed").unwrap_err();
+        assert!(e.message.contains("unclosed comment"), "{e}");
+    }
+
+    #[test]
+    fn a_fen_start_round_trips() {
+        let fen = "4k3/P7/8/8/8/8/8/4K3 w - - 0 1";
+        let text = format!("[SetUp \"1\"]\n[FEN \"{fen}\"]\n\n1. a8=Q+ *\n");
+        let g = &parse(&text).unwrap()[0];
+        let again = write(&start_tags(&g.start), &g.start, &g.moves, "*");
+        let back = &parse(&again).unwrap()[0];
+        assert_eq!(back.start, g.start);
+        assert_eq!(back.moves, g.moves);
+        assert!(start_tags(&Chess::default()).is_empty());
     }
 
     #[test]

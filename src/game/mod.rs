@@ -59,10 +59,8 @@ impl std::str::FromStr for HumanSpec {
                 crate::files::MAX_PGN_BYTES,
             )
             .map_err(|e| format!("human {s:?}: cannot read {file}: {e}"))?;
-            let games = crate::pgn::parse(&text).map_err(|e| format!("{file}: {e}"))?;
-            let g = games
-                .get(n.wrapping_sub(1))
-                .ok_or_else(|| format!("{file}: no game {n} (it has {})", games.len()))?;
+            let read = crate::pgn::parse_lenient(&text);
+            let g = crate::pgn::Game::numbered(&read, n).map_err(|e| format!("{file}: {e}"))?;
             Ok(HumanSpec::Pgn(g.moves.clone()))
         } else {
             Err(format!(
@@ -505,9 +503,11 @@ impl Game {
             _ => None,
         };
         let rng = rand_pcg::Pcg64::seed_from_u64(cfg.seed ^ 0x0048_554d_414e);
-        let (start, script) = match &cfg.replay {
-            Some((s, m, _)) => (s.clone(), m.clone()),
-            None => (Chess::default(), Vec::new()),
+        let (start, script) = match (&cfg.replay, &cfg.resume) {
+            (Some((s, m, _)), _) => (s.clone(), m.clone()),
+            // A resumed game keeps its own start (a FEN game's SetUp/FEN).
+            (None, Some((s, _))) => (s.clone(), Vec::new()),
+            (None, None) => (Chess::default(), Vec::new()),
         };
         let mut pos = start.clone();
         let mut moves: Vec<Move> = Vec::new();
@@ -1018,7 +1018,7 @@ impl Game {
 
     fn write_pgn(&self, result: &str) -> Result<(), GameError> {
         let cfg = &self.cfg;
-        let tags = vec![
+        let mut tags = vec![
             ("Event".to_string(), "MarineBlue twin game".to_string()),
             ("Site".to_string(), "marineblue twin".to_string()),
             ("Date".to_string(), "????.??.??".to_string()),
@@ -1027,9 +1027,21 @@ impl Game {
             ("Result".to_string(), result.to_string()),
             ("Scene".to_string(), cfg.scene_path.clone()),
             ("Seed".to_string(), cfg.seed.to_string()),
+            (
+                "RobotColor".to_string(),
+                if cfg.robot_color == Color::White {
+                    "white"
+                } else {
+                    "black"
+                }
+                .to_string(),
+            ),
         ];
+        tags.extend(crate::pgn::start_tags(&self.start));
         let text = crate::pgn::write(&tags, &self.start, &self.moves, result);
-        std::fs::write(cfg.out.join("game.pgn"), text).map_err(io_error(&cfg.out))
+        // Atomic: a kill while writing leaves the previous ply's record.
+        crate::files::write_atomic(&cfg.out.join("game.pgn"), text.as_bytes())
+            .map_err(io_error(&cfg.out))
     }
 
     /// Ends the game where it stands and writes `game.pgn`, `report.json`
@@ -1092,14 +1104,17 @@ impl Game {
             },
         };
         let sheet = cfg.out.join("contact-sheet.png");
+        let mut png = Vec::new();
         contact_sheet(&lp.thumbnails)
-            .save(&sheet)
+            .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
             .map_err(|e| GameError::Io {
                 path: sheet.display().to_string(),
                 source: std::io::Error::other(e),
             })?;
+        crate::files::write_atomic(&sheet, &png).map_err(io_error(&sheet))?;
         let json = serde_json::to_string_pretty(&report).unwrap_or_default();
-        std::fs::write(cfg.out.join("report.json"), json).map_err(io_error(&cfg.out))?;
+        crate::files::write_atomic(&cfg.out.join("report.json"), json.as_bytes())
+            .map_err(io_error(&cfg.out))?;
         Ok(report)
     }
 }

@@ -63,7 +63,7 @@ impl Access {
 
     fn host_ok(&self, host: &str) -> bool {
         let host = host.to_ascii_lowercase();
-        if self.hosts.iter().any(|h| *h == host) {
+        if self.hosts.contains(&host) {
             return true;
         }
         // Bound to every address: an IP literal cannot be rebound by DNS.

@@ -53,9 +53,45 @@ pub struct Gpu {
     padded_row: u32,
 }
 
+/// Runs `f` with the process's standard error sent to /dev/null, unless
+/// verbose: the graphics stack's C libraries print start-up chatter there
+/// (libwayland's "XDG_RUNTIME_DIR is invalid or not set" on a headless
+/// machine) that reads as an error to a newcomer. Errors that matter come
+/// back as values and are reported by the caller.
+fn quietly<T>(f: impl FnOnce() -> T) -> T {
+    if super::verbose() {
+        return f();
+    }
+    // SAFETY: dup/open/dup2/close on the process's own descriptors; fd 2 is
+    // restored before returning, and every descriptor opened here is closed.
+    unsafe {
+        let saved = libc::dup(2);
+        let null = libc::open(c"/dev/null".as_ptr(), libc::O_WRONLY);
+        if saved < 0 || null < 0 {
+            if saved >= 0 {
+                libc::close(saved);
+            }
+            if null >= 0 {
+                libc::close(null);
+            }
+            return f();
+        }
+        libc::dup2(null, 2);
+        libc::close(null);
+        let r = f();
+        libc::dup2(saved, 2);
+        libc::close(saved);
+        r
+    }
+}
+
 /// The adapter: `WGPU_BACKEND` / `WGPU_ADAPTER_NAME` when set; otherwise the
 /// primary backends (Vulkan, Metal, DX12) first and GL only when they offer none.
 fn open_adapter() -> Result<wgpu::Adapter, RenderError> {
+    quietly(open_adapter_loudly)
+}
+
+fn open_adapter_loudly() -> Result<wgpu::Adapter, RenderError> {
     let explicit = std::env::var_os("WGPU_BACKEND").is_some();
     let attempts: &[Option<wgpu::Backends>] = if explicit {
         &[None]

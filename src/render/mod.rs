@@ -19,6 +19,17 @@
 //! # Ok::<(), marineblue::render::RenderError>(())
 //! ```
 
+static VERBOSE: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Whether the graphics stack may print its own messages (`--verbose`).
+pub fn set_verbose(on: bool) {
+    VERBOSE.store(on, std::sync::atomic::Ordering::Relaxed);
+}
+
+fn verbose() -> bool {
+    VERBOSE.load(std::sync::atomic::Ordering::Relaxed)
+}
+
 pub mod camera;
 mod gpu;
 pub mod mesh;

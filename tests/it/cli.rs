@@ -105,6 +105,9 @@ fn out_dir(name: &str) -> std::path::PathBuf {
 
 #[test]
 fn render_calibrate_and_read_a_move_through_the_cli() {
+    if !graphics_adapter() {
+        return;
+    }
     let d = out_dir("vision-cli");
     let cal = d.join("vision.toml");
     let frame = d.join("after.png");
@@ -116,13 +119,11 @@ fn render_calibrate_and_read_a_move_through_the_cli() {
         "--out",
         frame.to_str().unwrap(),
     ]);
-    if !r.status.success() && std::env::var("CI").as_deref() != Ok("true") {
-        eprintln!(
-            "\n*** SKIPPING: render failed: {} ***\n",
-            String::from_utf8_lossy(&r.stderr)
-        );
-        return;
-    }
+    assert!(
+        r.status.success(),
+        "render: {}",
+        String::from_utf8_lossy(&r.stderr)
+    );
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let c = marineblue(&["calibrate", "vision", "--out", cal.to_str().unwrap()]);
     assert!(c.status.success(), "{}", String::from_utf8_lossy(&c.stderr));
@@ -151,6 +152,9 @@ fn render_calibrate_and_read_a_move_through_the_cli() {
 
 #[test]
 fn vision_bad_input_is_named_not_panicked() {
+    if !graphics_adapter() {
+        return;
+    }
     let d = out_dir("vision-bad");
     let junk = d.join("junk.png");
     std::fs::write(&junk, b"not a png").unwrap();
@@ -170,13 +174,11 @@ fn vision_bad_input_is_named_not_panicked() {
     .unwrap();
     let good_cal = d.join("good.toml");
     let c = marineblue(&["calibrate", "vision", "--out", good_cal.to_str().unwrap()]);
-    if !c.status.success() && std::env::var("CI").as_deref() != Ok("true") {
-        eprintln!(
-            "\n*** SKIPPING: calibrate failed: {} ***\n",
-            String::from_utf8_lossy(&c.stderr)
-        );
-        return;
-    }
+    assert!(
+        c.status.success(),
+        "calibrate: {}",
+        String::from_utf8_lossy(&c.stderr)
+    );
     let cases: [(&std::path::Path, &std::path::Path, &str); 4] = [
         (&junk, &good_cal, "junk.png"),
         (&grey, &good_cal, "no board"),

@@ -85,10 +85,7 @@ fn every_regression_game_replays_in_the_twin() {
     let text = std::fs::read_to_string(repo_path("tests/data/regression.pgn")).unwrap();
     let games = marineblue::pgn::parse(&text).unwrap();
     let scene = default_scene();
-    if marineblue::render::Camera::new(&scene, 1).is_err()
-        && std::env::var("CI").as_deref() != Ok("true")
-    {
-        eprintln!("\n*** SKIPPING regression replay: no graphics adapter ***\n");
+    if !graphics_adapter() {
         return;
     }
     let results: Vec<(usize, marineblue::game::Report, String)> = std::thread::scope(|s| {
@@ -168,6 +165,9 @@ fn a_resumed_game_ends_where_an_uninterrupted_one_does() {
             .output()
             .unwrap()
     };
+    if !graphics_adapter() {
+        return;
+    }
     let (a, b) = (base.join("a"), base.join("b"));
     let full = play(&[
         "play",
@@ -177,14 +177,11 @@ fn a_resumed_game_ends_where_an_uninterrupted_one_does() {
         a.to_str().unwrap(),
         "--json",
     ]);
-    if !full.status.success() && std::env::var("CI").as_deref() != Ok("true") {
-        eprintln!(
-            "\n*** SKIPPING resume test: {} ***\n",
-            String::from_utf8_lossy(&full.stderr)
-        );
-        return;
-    }
-    assert!(full.status.success());
+    assert!(
+        full.status.success(),
+        "{}",
+        String::from_utf8_lossy(&full.stderr)
+    );
     assert!(
         play(&["play", "--max-plies", "8", "--out", b.to_str().unwrap()])
             .status
@@ -228,13 +225,6 @@ fn a_bumped_piece_is_seen_and_put_right() {
         .current_dir(repo_path(""))
         .output()
         .unwrap();
-    if !run.status.success() && std::env::var("CI").as_deref() != Ok("true") {
-        eprintln!(
-            "\n*** SKIPPING bump test: {} ***\n",
-            String::from_utf8_lossy(&run.stderr)
-        );
-        return;
-    }
     assert!(
         run.status.success(),
         "{}",
@@ -252,21 +242,14 @@ fn a_bumped_piece_is_seen_and_put_right() {
 }
 
 fn play_json(args: &[&str]) -> Option<serde_json::Value> {
+    if !graphics_adapter() {
+        return None;
+    }
     let run = Command::new(env!("CARGO_BIN_EXE_marineblue"))
         .args(args)
         .current_dir(repo_path(""))
         .output()
         .unwrap();
-    if !run.status.success()
-        && std::env::var("CI").as_deref() != Ok("true")
-        && String::from_utf8_lossy(&run.stderr).contains("adapter")
-    {
-        eprintln!(
-            "\n*** SKIPPING: {} ***\n",
-            String::from_utf8_lossy(&run.stderr)
-        );
-        return None;
-    }
     assert!(
         run.status.success(),
         "{}",
@@ -438,14 +421,10 @@ impl marineblue::game::table::Table for CountingTable {
 #[test]
 fn the_loop_plays_on_any_table() {
     let scene = default_scene();
-    let Ok(camera) = marineblue::render::Camera::new(&scene, 1) else {
-        assert!(
-            std::env::var("CI").as_deref() != Ok("true"),
-            "CI needs a graphics adapter"
-        );
-        eprintln!("\n*** SKIPPING: no graphics adapter ***\n");
+    if !graphics_adapter() {
         return;
-    };
+    }
+    let camera = marineblue::render::Camera::new(&scene, 1).expect("a camera");
     let vision = marineblue::rig::calibrate_vision(&scene, 1).unwrap();
     let robot = marineblue::rig::calibrate_robot(&scene, 1).unwrap();
     let captures = std::rc::Rc::new(std::cell::Cell::new(0));
@@ -510,4 +489,130 @@ fn a_pgn_human_plays_its_moves_while_they_fit() {
         "the human opened as in the PGN"
     );
     assert_eq!(r["unrecovered_faults"], 0);
+}
+
+/// Same scene and seed twice: the same game.pgn byte for byte, and the
+/// same report.json apart from wall-clock figures.
+#[test]
+fn the_same_seed_plays_the_same_game_twice() {
+    if !graphics_adapter() {
+        return;
+    }
+    let base =
+        std::env::temp_dir().join(format!("marineblue-it-{}-determinism", std::process::id()));
+    let run = |dir: &std::path::Path| {
+        let out = Command::new(env!("CARGO_BIN_EXE_marineblue"))
+            .args(["play", "--max-plies", "12", "--seed", "7", "--out"])
+            .arg(dir)
+            .current_dir(repo_path(""))
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let pgn = std::fs::read_to_string(dir.join("game.pgn")).unwrap();
+        let mut report: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join("report.json")).unwrap()).unwrap();
+        strip_wall_times(&mut report);
+        (pgn, report)
+    };
+    let (a, b) = (run(&base.join("a")), run(&base.join("b")));
+    assert_eq!(a.0, b.0, "game.pgn");
+    assert_eq!(a.1, b.1, "report.json apart from wall times");
+    let _ = std::fs::remove_dir_all(&base);
+}
+
+/// Removes every figure of wall-clock time (they differ run to run).
+fn strip_wall_times(v: &mut serde_json::Value) {
+    match v {
+        serde_json::Value::Object(m) => {
+            m.retain(|k, _| !k.starts_with("wall") && k != "sim_to_wall");
+            m.values_mut().for_each(strip_wall_times);
+        }
+        serde_json::Value::Array(a) => a.iter_mut().for_each(strip_wall_times),
+        _ => {}
+    }
+}
+
+/// A game from a FEN keeps its start in game.pgn (SetUp/FEN) and resumes
+/// from it; a finished game is not resumed; flags that contradict the
+/// record's tags are refused.
+#[test]
+fn records_keep_their_start_and_resume_honours_their_tags() {
+    if !graphics_adapter() {
+        return;
+    }
+    let base = std::env::temp_dir().join(format!("marineblue-it-{}-records", std::process::id()));
+    std::fs::create_dir_all(&base).unwrap();
+    let mb = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_marineblue"))
+            .args(args)
+            .current_dir(repo_path(""))
+            .output()
+            .unwrap()
+    };
+    let fen = "r1bqkbnr/pppp1ppp/2n5/4p3/4P3/5N2/PPPP1PPP/RNBQKB1R w KQkq - 2 3";
+    let src = base.join("from-fen.pgn");
+    std::fs::write(
+        &src,
+        format!("[Event \"f\"]\n[SetUp \"1\"]\n[FEN \"{fen}\"]\n\n3. Bc4 Bc5 *\n"),
+    )
+    .unwrap();
+    let out = base.join("replayed");
+    let r = mb(&[
+        "replay",
+        src.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let pgn = std::fs::read_to_string(out.join("game.pgn")).unwrap();
+    assert!(
+        pgn.contains(&format!("[FEN \"{fen}\"]")) && pgn.contains("[SetUp \"1\"]"),
+        "{pgn}"
+    );
+    let g = &marineblue::pgn::parse(&pgn).unwrap()[0];
+    assert_eq!(
+        shakmaty::fen::Fen::from_position(&g.start, shakmaty::EnPassantMode::Legal).to_string(),
+        fen
+    );
+    // The replay ended at the end of its PGN ("*"): it can be continued.
+    let r = mb(&[
+        "play",
+        "--max-plies",
+        "4",
+        "--resume",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let report: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+    assert_eq!(report["plies"], 4);
+    let g = &marineblue::pgn::parse(&std::fs::read_to_string(out.join("game.pgn")).unwrap())
+        .unwrap()[0];
+    assert_eq!(g.moves.len(), 4, "the two replayed plies and two more");
+    assert_ne!(g.start, shakmaty::Chess::default(), "still from the FEN");
+
+    let r = mb(&["play", "--resume", out.to_str().unwrap(), "--seed", "99"]);
+    assert!(!r.status.success());
+    assert!(
+        String::from_utf8_lossy(&r.stderr).contains("--seed"),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+
+    let over = base.join("over");
+    std::fs::create_dir_all(&over).unwrap();
+    std::fs::write(
+        over.join("game.pgn"),
+        "[Event \"x\"]\n[Result \"1-0\"]\n\n1. f3 e5 2. g4 Qh4# 1-0\n",
+    )
+    .unwrap();
+    let r = mb(&["play", "--resume", over.to_str().unwrap()]);
+    assert!(!r.status.success());
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(err.contains("the game is over (1-0)"), "{err}");
+    let _ = std::fs::remove_dir_all(&base);
 }

@@ -47,3 +47,26 @@ pub fn program(path: &str, package: &str) -> bool {
     eprintln!("\n*** SKIPPING: {path} is missing (apt-get install {package}) ***\n");
     false
 }
+
+/// Whether wgpu finds a graphics adapter (a GPU or Mesa's software
+/// rasterizers); a loud skip when not, a failure under CI. Tests that need
+/// the camera ask this first and then treat any failure as a failure.
+pub fn graphics_adapter() -> bool {
+    static FOUND: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
+    let found = FOUND.get_or_init(|| {
+        marineblue::render::Camera::new(&default_scene(), 1)
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    });
+    match found {
+        Ok(()) => true,
+        Err(e) => {
+            assert!(
+                std::env::var("CI").as_deref() != Ok("true"),
+                "CI needs a graphics adapter: {e}"
+            );
+            eprintln!("\n*** SKIPPING: no graphics adapter ({e}; apt-get install mesa-vulkan-drivers libvulkan1) ***\n");
+            false
+        }
+    }
+}
