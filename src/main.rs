@@ -300,6 +300,28 @@ fn load_scene(path: &Path) -> Result<Scene, SceneError> {
     Scene::load(path)
 }
 
+/// Loads a scene a game will be played on: validated, and every square,
+/// graveyard slot and reserve place reachable by its true arm (the check
+/// `scene check` makes), so a game does not fail at ply 2 for a scene that
+/// could never work.
+fn load_scene_for_a_game(path: &Path) -> anyhow::Result<Scene> {
+    let scene = load_scene(path)?;
+    let reach = marineblue::sim::reach::check(&scene);
+    if !reach.problems.is_empty() {
+        let list: Vec<String> = reach
+            .problems
+            .iter()
+            .map(|p| format!("  unreachable: {p}"))
+            .collect();
+        anyhow::bail!(
+            "{}: the arm cannot reach every place a game needs (see `marineblue scene check`):\n{}",
+            path.display(),
+            list.join("\n")
+        );
+    }
+    Ok(scene)
+}
+
 /// A board from a full FEN or just its board field.
 fn parse_board(fen: &str) -> anyhow::Result<shakmaty::Board> {
     let field = fen.split_whitespace().next().unwrap_or("");
@@ -346,7 +368,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 ),
             };
             let scene_path = scene.display().to_string();
-            let scene = load_scene(&scene)?;
+            let scene = load_scene_for_a_game(&scene)?;
             let robot_color = parse_color("--robot-color", &robot_color)?;
             let cfg = marineblue::game::GameConfig {
                 seed: seed.unwrap_or(scene.seed),
@@ -384,7 +406,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             json,
         } => {
             let scene_path = scene.display().to_string();
-            let scene = load_scene(&scene)?;
+            let scene = load_scene_for_a_game(&scene)?;
             let text = marineblue::files::read_text_bounded(&pgn, marineblue::files::MAX_PGN_BYTES)
                 .with_context(|| format!("cannot read {}", pgn.display()))?;
             let read = marineblue::pgn::parse_lenient(&text);
@@ -583,7 +605,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             engine_allow,
             pgn_allow,
         } => {
-            let sc = load_scene(&scene)?;
+            let sc = load_scene_for_a_game(&scene)?;
             let allowed = marineblue::gui::workbench::Allowed::new(&engine_allow, &pgn_allow)
                 .map_err(anyhow::Error::msg)?;
             let cfg = marineblue::gui::workbench::WorkbenchConfig {

@@ -568,15 +568,18 @@ impl Scene {
                 path: path.to_owned(),
                 message: e.to_string(),
             })?;
-            return serde_path_to_error::deserialize::<_, Scene>(de).map_err(|e| {
+            let scene = serde_path_to_error::deserialize::<_, Scene>(de).map_err(|e| {
                 let field = path_string(e.path());
                 SceneError::Field {
                     path: path.to_owned(),
                     field,
                     message: e.into_inner().to_string().trim().to_string(),
                 }
-            });
+            })?;
+            check_input_shape(&toml::Value::Table(value), &scene, path, text)?;
+            return Ok(scene);
         };
+        let merged_value = toml::Value::Table(merged.clone());
         let mut scene: Scene = serde_path_to_error::deserialize(toml::Value::Table(merged))
             .map_err(|e| {
                 let field = path_string(e.path());
@@ -591,6 +594,7 @@ impl Scene {
                 }
             })?;
         scene.base = None;
+        check_input_shape(&merged_value, &scene, path, text)?;
         Ok(scene)
     }
 
@@ -603,6 +607,14 @@ impl Scene {
         v.positive("board.thickness_mm", b.thickness_mm);
         v.range("board.rotation_deg", b.rotation_deg, -45.0, 45.0);
         v.range("board.friction", b.friction, 0.0, 2.0);
+        v.range("board.square_mm", b.square_mm, 5.0, 200.0);
+        v.range("board.frame_width_mm", b.frame_width_mm, 0.0, 200.0);
+        for (i, h) in b.table_half_size_mm.iter().enumerate() {
+            v.range(&format!("board.table_half_size_mm[{i}]"), *h, 0.0, 5000.0);
+        }
+        for (i, x) in b.shift_mm.iter().enumerate() {
+            v.range(&format!("board.shift_mm[{i}]"), *x, -500.0, 500.0);
+        }
         let board_half = 4.0 * b.square_mm + b.frame_width_mm;
         if b.table_half_size_mm.iter().any(|h| *h < board_half) {
             v.fail(
@@ -642,8 +654,11 @@ impl Scene {
         self.validate_camera(&mut v);
 
         let l = &self.lights;
-        v.non_negative("lights.intensity", l.intensity);
-        v.non_negative("lights.ambient", l.ambient);
+        v.range("lights.intensity", l.intensity, 0.0, 10.0);
+        v.range("lights.ambient", l.ambient, 0.0, 10.0);
+        for (i, c) in l.color.iter().enumerate() {
+            v.range(&format!("lights.color[{i}]"), *c, 0.0, 4.0);
+        }
         if l.direction.iter().all(|c| *c == 0.0) {
             v.fail("lights.direction", "must not be the zero vector".into());
         }
@@ -655,7 +670,7 @@ impl Scene {
         }
 
         let h = &self.hand;
-        v.positive("hand.speed_mm_s", h.speed_mm_s);
+        v.range("hand.speed_mm_s", h.speed_mm_s, 1.0, 5000.0);
         v.non_negative("hand.scatter_mm", h.scatter_mm);
         v.non_negative("hand.max_scatter_mm", h.max_scatter_mm);
         v.non_negative("hand.scatter_rotation_deg", h.scatter_rotation_deg);
@@ -710,6 +725,16 @@ impl Scene {
         let mut all: Vec<(String, [f64; 2])> = Vec::new();
         for (name, color) in [("white", Color::White), ("black", Color::Black)] {
             let g = self.graveyard.grid(color);
+            if g.rows > 16 || g.columns > 16 {
+                v.fail(
+                    &format!("graveyard.{name}"),
+                    format!(
+                        "{}×{} slots: at most 16 rows and 16 columns",
+                        g.rows, g.columns
+                    ),
+                );
+                continue;
+            }
             if g.rows * g.columns < 15 {
                 v.fail(
                     &format!("graveyard.{name}"),
@@ -813,6 +838,22 @@ impl Scene {
             );
         }
         let g = &a.gripper;
+        v.range(
+            "arm.gripper.opening_at_zero_deg_mm",
+            g.opening_at_zero_deg_mm,
+            0.0,
+            100.0,
+        );
+        if !(g.opening_mm_per_deg.is_finite() && (0.01..=5.0).contains(&g.opening_mm_per_deg.abs()))
+        {
+            v.fail(
+                "arm.gripper.opening_mm_per_deg",
+                format!(
+                    "must be 0.01..5 mm/° in size (the servo must open and close the gripper), got {}",
+                    g.opening_mm_per_deg
+                ),
+            );
+        }
         v.positive("arm.gripper.finger_length_mm", g.finger_length_mm);
         v.positive("arm.gripper.finger_thickness_mm", g.finger_thickness_mm);
         v.positive("arm.gripper.finger_width_mm", g.finger_width_mm);
@@ -849,8 +890,9 @@ impl Scene {
             if s.min_units >= s.max_units {
                 v.fail(&f("min_units"), "must be below max_units".into());
             }
-            let lo = s.p0pos + s.min_units;
-            let hi = s.p0pos + s.max_units;
+            // In i64: p0pos = 2147483647 must not wrap past the range check.
+            let lo = s.p0pos as i64 + s.min_units as i64;
+            let hi = s.p0pos as i64 + s.max_units as i64;
             if lo < 800 || hi > 5400 {
                 v.fail(
                     &f("min_units"),
@@ -860,9 +902,14 @@ impl Scene {
                     ),
                 );
             }
-            v.positive(&f("max_speed_s_per_60deg"), s.max_speed_s_per_60deg);
-            v.positive(&f("accel_deg_s2"), s.accel_deg_s2);
-            v.non_negative(&f("deadband_units"), s.deadband_units);
+            v.range(
+                &f("max_speed_s_per_60deg"),
+                s.max_speed_s_per_60deg,
+                0.01,
+                10.0,
+            );
+            v.range(&f("accel_deg_s2"), s.accel_deg_s2, 1.0, 1e6);
+            v.range(&f("deadband_units"), s.deadband_units, 0.0, 200.0);
             v.range(&f("backlash_deg"), s.backlash_deg, 0.0, 10.0);
             if s.true_map.scale_deg_per_unit == 0.0 || !s.true_map.scale_deg_per_unit.is_finite() {
                 v.fail(&f("true_map.scale_deg_per_unit"), "must be non-zero".into());
@@ -921,6 +968,9 @@ impl Scene {
             );
         }
         v.range("camera.vertical_fov_deg", c.vertical_fov_deg, 1.0, 120.0);
+        for (i, x) in c.position_mm.iter().enumerate() {
+            v.range(&format!("camera.position_mm[{i}]"), *x, -10_000.0, 10_000.0);
+        }
         if c.msaa_samples != 1 && c.msaa_samples != 4 {
             v.fail(
                 "camera.msaa_samples",
@@ -933,6 +983,84 @@ impl Scene {
     pub fn square_center_in_board(&self, file: u8, rank: u8) -> [f64; 2] {
         let s = self.board.square_mm;
         [(file as f64 + 0.5) * s, (rank as f64 + 0.5) * s]
+    }
+}
+
+/// What serde lets through but a scene must not have: a number that is not
+/// finite (TOML's `nan`, `inf`), and an array of the wrong length (serde
+/// reads the first N values of a longer one and ignores the rest). The
+/// input is compared with the scene as read back.
+fn check_input_shape(
+    input: &toml::Value,
+    scene: &Scene,
+    path: &Path,
+    text: &str,
+) -> Result<(), SceneError> {
+    let read_back = toml::Value::try_from(scene).map_err(|e| SceneError::Parse {
+        path: path.to_owned(),
+        message: e.to_string(),
+    })?;
+    let mut problem = None;
+    shape_problem(input, Some(&read_back), &mut String::new(), &mut problem);
+    match problem {
+        None => Ok(()),
+        Some((field, mut message)) => {
+            if let Some(line) = find_key_line(text, &field) {
+                message = format!("{message} (line {line})");
+            }
+            Err(SceneError::Field {
+                path: path.to_owned(),
+                field: Some(field),
+                message,
+            })
+        }
+    }
+}
+
+fn shape_problem(
+    v: &toml::Value,
+    canonical: Option<&toml::Value>,
+    at: &mut String,
+    problem: &mut Option<(String, String)>,
+) {
+    if problem.is_some() {
+        return;
+    }
+    match v {
+        toml::Value::Float(x) if !x.is_finite() => {
+            *problem = Some((at.clone(), format!("must be a finite number, got {x}")));
+        }
+        toml::Value::Table(t) => {
+            for (k, item) in t {
+                let len = at.len();
+                if !at.is_empty() {
+                    at.push('.');
+                }
+                at.push_str(k);
+                let c = canonical.and_then(|c| c.as_table()).and_then(|c| c.get(k));
+                shape_problem(item, c, at, problem);
+                at.truncate(len);
+            }
+        }
+        toml::Value::Array(a) => {
+            if let Some(c) = canonical.and_then(|c| c.as_array()) {
+                if c.len() != a.len() {
+                    *problem = Some((
+                        at.clone(),
+                        format!("expected {} values, got {}", c.len(), a.len()),
+                    ));
+                    return;
+                }
+            }
+            for (i, item) in a.iter().enumerate() {
+                let len = at.len();
+                at.push_str(&format!("[{i}]"));
+                let c = canonical.and_then(|c| c.as_array()).and_then(|c| c.get(i));
+                shape_problem(item, c, at, problem);
+                at.truncate(len);
+            }
+        }
+        _ => {}
     }
 }
 
@@ -1188,8 +1316,10 @@ pub fn check(path: &Path) -> CheckReport {
                 .iter()
                 .map(|p| format!("{}: {p}", path.display()))
                 .collect();
-            // Reach needs a sane arm; only judge it when the arm itself is valid.
-            let arm_ok = !errors.iter().any(|e| e.contains(": arm."));
+            // Reach needs a sane arm and graveyard; only judge it when they are valid.
+            let arm_ok = !errors
+                .iter()
+                .any(|e| e.contains(": arm.") || e.contains(": graveyard."));
             let reach = arm_ok.then(|| crate::sim::reach::check(&scene));
             if let Some(r) = &reach {
                 for p in &r.problems {

@@ -207,3 +207,100 @@ fn vision_bad_input_is_named_not_panicked() {
     ]);
     assert!(String::from_utf8_lossy(&missing.stderr).contains("/nonexistent/cal.toml"));
 }
+
+/// Hostile numbers in a scene: each is refused within seconds by
+/// `scene check`, naming the field (and `play` refuses the same scene).
+#[test]
+fn hostile_scene_numbers_are_refused_naming_the_field() {
+    let base = std::fs::read_to_string(repo_path("scenes/marineblue.toml")).unwrap();
+    let cases: [(&str, &str, &str, &str); 9] = [
+        (
+            "nan-camera",
+            "position_mm = [120.0, 120.0, 1000.0]",
+            "position_mm = [nan, 120.0, 1000.0]",
+            "camera.position_mm[0]",
+        ),
+        (
+            "nan-light",
+            "color = [1.0, 1.0, 1.0]",
+            "color = [1.0, nan, 1.0]",
+            "lights.color[1]",
+        ),
+        (
+            "negative-light",
+            "color = [1.0, 1.0, 1.0]",
+            "color = [1.0, -1.0, 1.0]",
+            "lights.color[1]",
+        ),
+        (
+            "inf-table",
+            "table_half_size_mm = [",
+            "table_half_size_mm = [inf, ",
+            "board.table_half_size_mm",
+        ),
+        (
+            "resolution-3",
+            "resolution = [640, 480]",
+            "resolution = [640, 480, 3]",
+            "camera.resolution",
+        ),
+        (
+            "p0pos-overflow",
+            "deadband_units = 8.0\nbacklash_deg = 0.5\n",
+            "deadband_units = 8.0\nbacklash_deg = 0.5\np0pos = 2147483647\n",
+            "arm.servos[0]",
+        ),
+        (
+            "gripper-rate-0",
+            "opening_mm_per_deg = -0.25",
+            "opening_mm_per_deg = 0.0",
+            "arm.gripper.opening_mm_per_deg",
+        ),
+        (
+            "huge-graveyard",
+            "rows = 6, columns = 3 }",
+            "rows = 65536, columns = 65536 }",
+            "graveyard.white",
+        ),
+        (
+            "long-graveyard",
+            "rows = 6, columns = 3 }",
+            "rows = 20000, columns = 20 }",
+            "graveyard.white",
+        ),
+    ];
+    for (name, from, to, field) in cases {
+        assert!(
+            base.contains(from),
+            "{name}: the default scene has {from:?}"
+        );
+        let p = temp_scene(&format!("{name}.toml"), &base.replacen(from, to, 1));
+        let t0 = std::time::Instant::now();
+        let out = marineblue(&["scene", "check", p.to_str().unwrap(), "--json"]);
+        assert!(
+            t0.elapsed() < std::time::Duration::from_secs(10),
+            "{name}: {:?}",
+            t0.elapsed()
+        );
+        assert!(!out.status.success(), "{name}: refused");
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout)
+            .unwrap_or_else(|e| panic!("{name}: {e}: {}", String::from_utf8_lossy(&out.stdout)));
+        let errors = v["errors"].to_string();
+        assert!(errors.contains(field), "{name}: names {field}: {errors}");
+        let play = marineblue(&[
+            "play",
+            "--scene",
+            p.to_str().unwrap(),
+            "--max-plies",
+            "1",
+            "--out",
+            "/dev/null/x",
+        ]);
+        assert!(!play.status.success(), "{name}: play refuses it");
+        let err = String::from_utf8_lossy(&play.stderr);
+        assert!(
+            err.contains(name) && !err.contains("panicked"),
+            "{name}: {err}"
+        );
+    }
+}
