@@ -190,6 +190,50 @@ impl RobotCalibration {
         if !self.robot_from_board.iter().all(|v| v.is_finite()) {
             return Err("robot_from_board: must be finite".into());
         }
+        if !(self.plane_height_mm.is_finite() && (0.0..=1000.0).contains(&self.plane_height_mm)) {
+            return Err(format!(
+                "plane_height_mm: must be 0..1000 mm, got {}",
+                self.plane_height_mm
+            ));
+        }
+        if self.lengths_mm.iter().any(|l| *l > 2000.0) {
+            return Err("lengths_mm: a segment longer than 2 m is not this arm".into());
+        }
+        // Robix positions: ±1400 units around p0pos.
+        for i in 0..5 {
+            for (field, u) in [
+                ("min_units", self.min_units[i]),
+                ("max_units", self.max_units[i]),
+            ] {
+                if !(-1400..=1400).contains(&u) {
+                    return Err(format!(
+                        "{field}[{i}]: {u} is outside the Robix range -1400..1400"
+                    ));
+                }
+            }
+            let p = self.park_units[i];
+            if p < self.min_units[i] || p > self.max_units[i] {
+                return Err(format!(
+                    "park_units[{i}]: {p} is outside servo {}'s limits {}..{}",
+                    i + 1,
+                    self.min_units[i],
+                    self.max_units[i]
+                ));
+            }
+        }
+        if !(0..=400).contains(&self.approach_units) {
+            return Err(format!(
+                "approach_units: must be 0..400, got {}",
+                self.approach_units
+            ));
+        }
+        for (k, c) in self.corners_mm.iter().enumerate() {
+            if c.iter().any(|v| !v.is_finite() || v.abs() > 2000.0) {
+                return Err(format!(
+                    "corners_mm[{k}]: {c:?} is not a point within 2 m of the base"
+                ));
+            }
+        }
         Ok(())
     }
 

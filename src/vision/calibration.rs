@@ -23,6 +23,10 @@ use shakmaty::Board;
 use super::board::{self, Cell, Homography, Occupancy, Orientation, Window};
 use super::classify::{feature, Class, ClassMap, Classifier, Domain};
 
+/// The most equal readings a move may need (a few frames; at 10 frames a
+/// second this is 5 s).
+pub const MAX_DEBOUNCE_FRAMES: usize = 50;
+
 /// Everything vision needs besides the frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -102,8 +106,32 @@ impl VisionCalibration {
     }
 
     fn check(&self) -> Result<(), String> {
-        if self.resolution[0] == 0 || self.resolution[1] == 0 {
-            return Err("resolution: must be positive".into());
+        if self.resolution.iter().any(|r| !(16..=4096).contains(r)) {
+            return Err(format!(
+                "resolution: each side must be 16..4096 pixels, got {:?}",
+                self.resolution
+            ));
+        }
+        if !(0.5..=20.0).contains(&self.max_distance) {
+            return Err(format!(
+                "max_distance: {} is not 0.5..20 standard deviations",
+                self.max_distance
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.occluded_square_share) {
+            return Err(format!(
+                "occluded_square_share: {} is not a share 0..1",
+                self.occluded_square_share
+            ));
+        }
+        if !(1..=MAX_DEBOUNCE_FRAMES).contains(&self.debounce_frames) {
+            return Err(format!(
+                "debounce_frames: {} is not 1..{MAX_DEBOUNCE_FRAMES}",
+                self.debounce_frames
+            ));
+        }
+        if self.domains.len() > 64 {
+            return Err(format!("domains: {} is more than 64", self.domains.len()));
         }
         if !(0.0..=2.0).contains(&self.frame_ratio) {
             return Err(format!("frame_ratio: {} is not 0..2", self.frame_ratio));
@@ -140,6 +168,44 @@ impl VisionCalibration {
                 .any(|v| !v.is_finite())
             {
                 return Err(format!("domains[{i}]: non-finite numbers"));
+            }
+            // An inverse covariance is symmetric positive definite: its
+            // diagonal is positive and so are its leading minors.
+            let m = nalgebra::Matrix3::from_row_slice(&d.inv_cov);
+            let minor2 = m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)];
+            if m[(0, 0)] <= 0.0 || minor2 <= 0.0 || m.determinant() <= 0.0 {
+                return Err(format!(
+                    "domains[{i}].inv_cov: not an inverse covariance (positive definite)"
+                ));
+            }
+            if !(0.0..=1.0).contains(&d.mean[2]) {
+                return Err(format!(
+                    "domains[{i}].mean: brightness {} is not 0..1",
+                    d.mean[2]
+                ));
+            }
+        }
+        // Light is lighter than dark: domains swapped between two classes
+        // would read every square and piece the wrong way round.
+        let brightness = |c: Class| {
+            let v: Vec<f64> = self
+                .domains
+                .iter()
+                .filter(|d| d.class == c)
+                .map(|d| d.mean[2])
+                .collect();
+            v.iter().sum::<f64>() / v.len().max(1) as f64
+        };
+        for (light, dark) in [
+            (Class::LightSquare, Class::DarkSquare),
+            (Class::LightPiece, Class::DarkPiece),
+        ] {
+            if brightness(light) <= brightness(dark) {
+                return Err(format!(
+                    "domains: the {light:?} domain (brightness {:.2}) is not brighter than the {dark:?} one ({:.2}): classes swapped?",
+                    brightness(light),
+                    brightness(dark)
+                ));
             }
         }
         Ok(())

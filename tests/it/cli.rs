@@ -304,3 +304,100 @@ fn hostile_scene_numbers_are_refused_naming_the_field() {
         );
     }
 }
+
+/// Calibration files with values that load but would fail later: refused
+/// on load, naming the field.
+#[test]
+fn hostile_calibration_values_are_refused_on_load_naming_the_field() {
+    use marineblue::robot::calibration::RobotCalibration;
+    use marineblue::vision::calibration::VisionCalibration;
+    let dir = std::env::temp_dir().join(format!("marineblue-it-{}-cal", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let edit = |file: &str, text: &str, f: &dyn Fn(&mut toml::Table)| {
+        let mut t: toml::Table = toml::from_str(text).unwrap();
+        f(&mut t);
+        let p = dir.join(file);
+        std::fs::write(&p, toml::to_string(&t).unwrap()).unwrap();
+        p
+    };
+    let scene = default_scene();
+    let robot = marineblue::rig::calibrate_robot(&scene, 1).expect("robot calibration");
+    let good = dir.join("robot.toml");
+    robot.save(&good).unwrap();
+    let text = std::fs::read_to_string(&good).unwrap();
+    RobotCalibration::load(&good).expect("the good one loads");
+    type Edit = Box<dyn Fn(&mut toml::Table)>;
+    let robot_cases: Vec<(&str, Edit)> = vec![
+        (
+            "min_units[1]",
+            Box::new(|t| t["min_units"].as_array_mut().unwrap()[1] = (-5000).into()),
+        ),
+        (
+            "park_units[0]",
+            Box::new(|t| t["park_units"].as_array_mut().unwrap()[0] = 5000.into()),
+        ),
+        (
+            "plane_height_mm",
+            Box::new(|t| t["plane_height_mm"] = (-3.0).into()),
+        ),
+        (
+            "corners_mm[2]",
+            Box::new(|t| {
+                t["corners_mm"].as_array_mut().unwrap()[2] =
+                    toml::Value::Array(vec![1e9.into(), 0.0.into()])
+            }),
+        ),
+    ];
+    for (field, f) in robot_cases {
+        let p = edit("bad-robot.toml", &text, &*f);
+        let e = RobotCalibration::load(&p).expect_err(field).to_string();
+        assert!(
+            e.contains(field) && e.contains("bad-robot.toml"),
+            "{field}: {e}"
+        );
+    }
+    if !graphics_adapter() {
+        return;
+    }
+    let vision = marineblue::rig::calibrate_vision(&scene, 1).expect("vision calibration");
+    let good = dir.join("vision.toml");
+    vision.save(&good).unwrap();
+    let text = std::fs::read_to_string(&good).unwrap();
+    VisionCalibration::load(&good).expect("the good one loads");
+    let vision_cases: Vec<(&str, Edit)> = vec![
+        (
+            "occluded_square_share",
+            Box::new(|t| t["occluded_square_share"] = (-0.5).into()),
+        ),
+        (
+            "debounce_frames",
+            Box::new(|t| t["debounce_frames"] = 1_000_000_000_000_000_000i64.into()),
+        ),
+        ("max_distance", Box::new(|t| t["max_distance"] = 0.0.into())),
+        (
+            "classes swapped",
+            Box::new(|t| {
+                let d = t["domains"].as_array_mut().unwrap();
+                let (a, b) = (d[0]["class"].clone(), d[1]["class"].clone());
+                d[0]["class"] = b;
+                d[1]["class"] = a;
+            }),
+        ),
+        (
+            "inv_cov",
+            Box::new(|t| {
+                t["domains"].as_array_mut().unwrap()[0]["inv_cov"]
+                    .as_array_mut()
+                    .unwrap()[0] = (-1.0).into();
+            }),
+        ),
+    ];
+    for (field, f) in vision_cases {
+        let p = edit("bad-vision.toml", &text, &*f);
+        let e = VisionCalibration::load(&p).expect_err(field).to_string();
+        assert!(
+            e.contains(field) && e.contains("bad-vision.toml"),
+            "{field}: {e}"
+        );
+    }
+}
