@@ -713,8 +713,9 @@ impl Game {
         // Fault injection: a hand reaches over the human's side of the board.
         self.hover_at(self.cfg.intrude, ply, [75.0, 45.0, 70.0]);
         let cal = self.arm.commands.calibration.clone();
+        let square_mm = self.cfg.scene.board.square_mm;
         let (played, paused_s) = {
-            let mut d = safety::GuardedDriver::new(&mut self.lp, &cal);
+            let mut d = safety::GuardedDriver::new(&mut self.lp, &cal, square_mm);
             let r = self.arm.play(self.pos.board(), &reply, &mut d);
             (r, d.paused_s)
         };
@@ -842,11 +843,14 @@ impl Game {
                         .arm
                         .script_for_transfers(&[t])
                         .map_err(|e| e.to_string());
+                    // Corrections move the arm too: through the guard.
+                    let cal = self.arm.commands.calibration.clone();
+                    let square_mm = self.cfg.scene.board.square_mm;
                     let ran = script.and_then(|sc| {
-                        let mut d = self.lp.table.driver();
+                        let mut d = safety::GuardedDriver::new(&mut self.lp, &cal, square_mm);
                         self.arm
                             .interpreter
-                            .run(&sc, d.as_mut())
+                            .run(&sc, &mut d)
                             .map_err(|e| e.to_string())
                     });
                     if ran.is_err() {

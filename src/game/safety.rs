@@ -29,16 +29,23 @@ pub const CLEAR_TIMEOUT_S: f64 = 60.0;
 pub(crate) struct GuardedDriver<'a> {
     pub lp: &'a mut Loop,
     pub calibration: &'a RobotCalibration,
+    /// The board drawing's square size, mm (the squares of the mask).
+    square_mm: f64,
     last_look_s: f64,
     /// Seconds of sim time spent paused.
     pub paused_s: f64,
 }
 
 impl<'a> GuardedDriver<'a> {
-    pub fn new(lp: &'a mut Loop, calibration: &'a RobotCalibration) -> GuardedDriver<'a> {
+    pub fn new(
+        lp: &'a mut Loop,
+        calibration: &'a RobotCalibration,
+        square_mm: f64,
+    ) -> GuardedDriver<'a> {
         GuardedDriver {
             lp,
             calibration,
+            square_mm,
             last_look_s: f64::MIN,
             paused_s: 0.0,
         }
@@ -70,7 +77,10 @@ impl<'a> GuardedDriver<'a> {
         let mut mask = [[false; 8]; 8];
         for (r, row) in mask.iter_mut().enumerate() {
             for (f, cell) in row.iter_mut().enumerate() {
-                let c = [(f as f64 + 0.5) * 30.0, (r as f64 + 0.5) * 30.0];
+                let c = [
+                    (f as f64 + 0.5) * self.square_mm,
+                    (r as f64 + 0.5) * self.square_mm,
+                ];
                 *cell = samples
                     .iter()
                     .any(|p| (p[0] - c[0]).hypot(p[1] - c[1]) < ARM_MARGIN_MM);
@@ -79,17 +89,20 @@ impl<'a> GuardedDriver<'a> {
         mask
     }
 
-    /// Whether the board is clear of intruders now (takes a frame).
-    fn clear(&mut self) -> bool {
-        let Ok(analysed) = self.lp.look() else {
-            return true;
-        };
+    /// Whether the board is clear of intruders now (takes a frame). Fails
+    /// closed: with no frame the arm does not move.
+    fn clear(&mut self) -> Result<bool, DriverError> {
+        let analysed = self.lp.look().map_err(|e| DriverError::Port {
+            port: "camera".into(),
+            message: format!("no frame to check the board is clear ({e}): the arm stops"),
+        })?;
         let Ok(reading) = analysed else {
             // No board found: something large covers the frame.
-            return false;
+            return Ok(false);
         };
         let arm = self.arm_squares();
-        !(0..8).any(|r| (0..8).any(|f| !arm[r][f] && reading.evidence[r][f].other > INTRUDER_SHARE))
+        Ok(!(0..8)
+            .any(|r| (0..8).any(|f| !arm[r][f] && reading.evidence[r][f].other > INTRUDER_SHARE)))
     }
 
     fn wait_until_clear(&mut self) -> Result<(), DriverError> {
@@ -99,7 +112,7 @@ impl<'a> GuardedDriver<'a> {
         }
         self.last_look_s = now;
         let t0 = now;
-        while !self.clear() {
+        while !self.clear()? {
             if self.lp.table.now_s() - t0 > CLEAR_TIMEOUT_S {
                 return Err(DriverError::Blocked {
                     seconds: CLEAR_TIMEOUT_S,

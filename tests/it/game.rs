@@ -381,11 +381,23 @@ struct CountingTable {
     inner: marineblue::game::table::TwinTable,
     captures: std::rc::Rc<std::cell::Cell<usize>>,
     opponent_moves: std::rc::Rc<std::cell::Cell<usize>>,
+    /// The camera fails from the moment the arm's port is first used.
+    blind_when_driven: bool,
+    driven: bool,
+    /// The set-points when the camera first failed.
+    units_when_blinded: std::rc::Rc<std::cell::RefCell<Option<Vec<f64>>>>,
 }
 
 impl marineblue::game::table::Table for CountingTable {
     fn capture(&mut self, out: &mut image::RgbImage) -> Result<(), String> {
         self.captures.set(self.captures.get() + 1);
+        if self.blind_when_driven && self.driven {
+            let mut at = self.units_when_blinded.borrow_mut();
+            if at.is_none() {
+                *at = Some((0..5).map(|i| self.inner.commanded_units(i)).collect());
+            }
+            return Err("camera unplugged".into());
+        }
         self.inner.capture(out)
     }
     fn wait(&mut self, s: f64) {
@@ -398,6 +410,7 @@ impl marineblue::game::table::Table for CountingTable {
         self.inner.now_s()
     }
     fn driver(&mut self) -> Box<dyn marineblue::robot::driver::ServoDriver + '_> {
+        self.driven = true;
         self.inner.driver()
     }
     fn commanded_units(&self, servo: usize) -> f64 {
@@ -436,6 +449,9 @@ fn the_loop_plays_on_any_table() {
         ),
         captures: captures.clone(),
         opponent_moves: opponent_moves.clone(),
+        blind_when_driven: false,
+        driven: false,
+        units_when_blinded: Default::default(),
     };
     let cfg = marineblue::game::GameConfig {
         robot_engine: "builtin:depth=2".parse().unwrap(),
@@ -458,6 +474,56 @@ fn the_loop_plays_on_any_table() {
     assert!(
         r.true_final_board.is_empty(),
         "no ground truth on a table without it"
+    );
+}
+
+/// The camera fails once the robot's move has begun: the safety guard fails
+/// closed (no frame, no motion): the game ends with the fault, and the arm
+/// was sent nothing after the camera failed.
+#[test]
+fn no_frame_means_no_motion() {
+    let scene = default_scene();
+    if !graphics_adapter() {
+        return;
+    }
+    let camera = marineblue::render::Camera::new(&scene, 1).expect("a camera");
+    let vision = marineblue::rig::calibrate_vision(&scene, 1).unwrap();
+    let robot = marineblue::rig::calibrate_robot(&scene, 1).unwrap();
+    let table = CountingTable {
+        inner: marineblue::game::table::TwinTable::new(
+            marineblue::sim::World::new(&scene, &shakmaty::Board::default(), 1),
+            camera,
+        ),
+        captures: Default::default(),
+        opponent_moves: Default::default(),
+        blind_when_driven: true,
+        driven: false,
+        units_when_blinded: Default::default(),
+    };
+    let blinded = table.units_when_blinded.clone();
+    let cfg = marineblue::game::GameConfig {
+        max_plies: 4,
+        ..marineblue::game::GameConfig::new(
+            scene.clone(),
+            std::env::temp_dir().join(format!("marineblue-it-{}-blind", std::process::id())),
+        )
+    };
+    let mut game = marineblue::game::Game::new(cfg, Box::new(table), vision, robot, 0.0).unwrap();
+    while let Ok(Some(_)) = game.step() {}
+    let faults = game.faults().to_vec();
+    let f = faults
+        .iter()
+        .find(|f| !f.recovered)
+        .expect("an unrecovered fault");
+    assert!(
+        f.message.contains("no frame") && f.message.contains("the arm stops"),
+        "{f:?}"
+    );
+    let units: Vec<f64> = (0..5).map(|i| game.table().commanded_units(i)).collect();
+    assert_eq!(
+        Some(units),
+        blinded.borrow().clone(),
+        "no command reached the arm once the camera failed"
     );
 }
 
