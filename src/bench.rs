@@ -62,41 +62,79 @@ pub struct BenchReport {
 /// Runs every benchmark.
 ///
 /// # Errors
-/// A workload whose result is wrong (e.g. the hand failed to move its pawn).
+/// Every workload that failed or whose result is wrong (the hand failed to
+/// move its pawn, no graphics adapter, a game that ended in a fault), each
+/// named: a figure is never a silent null or 0.
 pub fn run(scene: &Scene) -> Result<BenchReport, String> {
-    let (factor, us, sim_s) = physics(scene)?;
-    let (render_ms_per_frame, render_adapter) = match render(scene) {
-        Ok((ms, adapter)) => (Some(ms), adapter),
-        Err(e) => (None, format!("none: {e}")),
+    let mut failed: Vec<String> = Vec::new();
+    let f = &mut failed;
+    let physics = take(f, "physics", physics(scene));
+    let render = take(f, "render", render(scene));
+    let v = take(f, "vision", vision(scene));
+    let ik_us = take(f, "ik", ik_speed(scene));
+    let robix_rate = take(f, "robix", robix_speed());
+    let engine_rate = take(f, "engine", engine_speed());
+    let p = take(
+        f,
+        "placement",
+        placement(scene, 200).and_then(Placement::checked),
+    );
+    let g = take(f, "game", default_game(scene));
+    if !failed.is_empty() {
+        return Err(format!(
+            "{} benchmark workload(s) failed: {}",
+            failed.len(),
+            failed.join("; ")
+        ));
+    }
+    let (
+        Some((factor, us, sim_s)),
+        Some((render_ms, adapter)),
+        Some(v),
+        Some(ik_us),
+        Some(robix_rate),
+        Some(engine_rate),
+        Some(p),
+        Some(g),
+    ) = (physics, render, v, ik_us, robix_rate, engine_rate, p, g)
+    else {
+        return Err("a workload gave no figure".into());
     };
-    let v = vision(scene).ok();
-    let (ik_us, robix_rate) = (ik_speed(scene), robix_speed());
-    let p = placement(scene, 200);
-    let g = default_game(scene);
     Ok(BenchReport {
         physics_realtime_factor: factor,
         physics_us_per_step: us,
         physics_sim_seconds: sim_s,
-        render_ms_per_frame,
-        render_adapter,
-        vision_ms_per_frame: v.as_ref().map(|v| v.0),
-        vision_square_accuracy: v.as_ref().map(|v| v.1),
-        vision_move_accuracy: v.as_ref().map(|v| v.2),
-        vision_frames: v.as_ref().map_or(0, |v| v.3),
-        engine_nodes_per_s: engine_speed(),
+        render_ms_per_frame: Some(render_ms),
+        render_adapter: adapter,
+        vision_ms_per_frame: Some(v.0),
+        vision_square_accuracy: Some(v.1),
+        vision_move_accuracy: Some(v.2),
+        vision_frames: v.3,
+        engine_nodes_per_s: engine_rate,
         ik_us_per_solve: ik_us,
         robix_commands_per_s: robix_rate,
-        placement_moves: p.as_ref().map_or(0, |p| p.moves),
-        placement_max_mm: p.as_ref().ok().map(|p| p.max_mm),
-        placement_mean_mm: p.as_ref().ok().map(|p| p.mean_mm),
-        placement_max_neighbour_disturbance_mm: p.as_ref().ok().map(|p| p.max_neighbour_mm),
-        placement_knocked_over: p.as_ref().map_or(0, |p| p.knocked_over),
-        placement_failed_moves: p.as_ref().map_or(0, |p| p.failed),
-        game_wall_s: g.as_ref().map(|r| r.wall_seconds),
-        game_sim_to_wall: g.as_ref().map(|r| r.sim_to_wall),
-        game_plies: g.as_ref().map_or(0, |r| r.plies),
-        game_wall_breakdown: g.as_ref().map(|r| r.wall_breakdown),
+        placement_moves: p.moves,
+        placement_max_mm: Some(p.max_mm),
+        placement_mean_mm: Some(p.mean_mm),
+        placement_max_neighbour_disturbance_mm: Some(p.max_neighbour_mm),
+        placement_knocked_over: p.knocked_over,
+        placement_failed_moves: p.failed,
+        game_wall_s: Some(g.wall_seconds),
+        game_sim_to_wall: Some(g.sim_to_wall),
+        game_plies: g.plies,
+        game_wall_breakdown: Some(g.wall_breakdown),
     })
+}
+
+/// A workload's figure, or its failure noted under its name.
+fn take<T>(failed: &mut Vec<String>, name: &str, r: Result<T, String>) -> Option<T> {
+    match r {
+        Ok(v) => Some(v),
+        Err(e) => {
+            failed.push(format!("{name}: {e}"));
+            None
+        }
+    }
 }
 
 /// The physics workload: the arm picks the e7 pawn and sets it on e5 and back
@@ -240,7 +278,7 @@ fn vision(scene: &Scene) -> Result<(f64, f64, f64, usize), String> {
     ))
 }
 
-fn ik_speed(scene: &Scene) -> f64 {
+fn ik_speed(scene: &Scene) -> Result<f64, String> {
     let arm = crate::robot::nominal::arm_model(scene);
     let t = Instant::now();
     let mut n = 0u32;
@@ -249,15 +287,18 @@ fn ik_speed(scene: &Scene) -> f64 {
             for r in 0..8u8 {
                 let c =
                     crate::sim::reach::robot_from_board(scene, scene.square_center_in_board(f, r));
-                std::hint::black_box(arm.solve(std::hint::black_box(c), 30.0));
+                let r = std::hint::black_box(arm.solve(std::hint::black_box(c), 30.0));
+                if !r.is_reachable() {
+                    return Err(format!("square {f},{r:?} is not reachable"));
+                }
                 n += 1;
             }
         }
     }
-    t.elapsed().as_secs_f64() * 1e6 / n as f64
+    Ok(t.elapsed().as_secs_f64() * 1e6 / n as f64)
 }
 
-fn robix_speed() -> f64 {
+fn robix_speed() -> Result<f64, String> {
     use crate::robot::driver::RecordingDriver;
     use crate::robot::robix::{Dialect, Interpreter};
     let body =
@@ -267,12 +308,17 @@ fn robix_speed() -> f64 {
     let mut driver = RecordingDriver::default();
     driver.commands.reserve(100_000);
     let t = Instant::now();
-    let ok = interp.run(&script, &mut driver).is_ok();
+    interp
+        .run(&script, &mut driver)
+        .map_err(|e| e.to_string())?;
     let s = t.elapsed().as_secs_f64();
-    if !ok || driver.commands.len() != 100_000 {
-        return 0.0;
+    if driver.commands.len() != 100_000 {
+        return Err(format!(
+            "{} native commands, expected 100000",
+            driver.commands.len()
+        ));
     }
-    driver.commands.len() as f64 / s
+    Ok(driver.commands.len() as f64 / s)
 }
 
 /// Placement accuracy figures.
@@ -284,6 +330,23 @@ pub struct Placement {
     pub max_neighbour_mm: f64,
     pub knocked_over: usize,
     pub failed: usize,
+}
+
+impl Placement {
+    /// The figures, if the workload did what it should: every move placed,
+    /// nothing knocked over.
+    ///
+    /// # Errors
+    /// Failed moves or knocked-over pieces (the figures would flatter).
+    pub fn checked(self) -> Result<Placement, String> {
+        if self.failed > 0 || self.knocked_over > 0 {
+            return Err(format!(
+                "{} of {} moves failed, {} pieces knocked over",
+                self.failed, self.moves, self.knocked_over
+            ));
+        }
+        Ok(self)
+    }
 }
 
 /// `n` pick-and-place moves by the calibrated arm (planner → command layer →
@@ -397,7 +460,7 @@ pub fn placement(scene: &Scene, n: usize) -> Result<Placement, String> {
     })
 }
 
-fn engine_speed() -> f64 {
+fn engine_speed() -> Result<f64, String> {
     use crate::engine::{builtin::Builtin, Engine, Limits};
     use shakmaty::{fen::Fen, CastlingMode, Chess};
     let fens = [
@@ -408,35 +471,50 @@ fn engine_speed() -> f64 {
     let mut e = Builtin::new(Limits::default());
     let (mut nodes, mut secs) = (0u64, 0.0);
     for f in fens {
-        let Ok(fen) = f.parse::<Fen>() else { continue };
-        let Ok(pos) = fen.into_position::<Chess>(CastlingMode::Standard) else {
-            continue;
-        };
+        let fen = f.parse::<Fen>().map_err(|e| format!("{f}: {e}"))?;
+        let pos = fen
+            .into_position::<Chess>(CastlingMode::Standard)
+            .map_err(|e| format!("{f}: {e}"))?;
         let t = Instant::now();
-        if let Ok(r) = e.best_move(
-            &pos,
-            &[],
-            &Limits {
-                depth: Some(7),
-                ..Limits::default()
-            },
-        ) {
-            nodes += r.info.nodes;
-            secs += t.elapsed().as_secs_f64();
-        }
+        let r = e
+            .best_move(
+                &pos,
+                &[],
+                &Limits {
+                    depth: Some(7),
+                    ..Limits::default()
+                },
+            )
+            .map_err(|e| format!("{f}: {e}"))?;
+        nodes += r.info.nodes;
+        secs += t.elapsed().as_secs_f64();
     }
-    if secs > 0.0 {
-        nodes as f64 / secs
-    } else {
-        0.0
+    if secs <= 0.0 || nodes == 0 {
+        return Err("no nodes searched".into());
     }
+    Ok(nodes as f64 / secs)
 }
 
-/// The default game, with its records in a temporary folder.
-fn default_game(scene: &Scene) -> Option<crate::game::Report> {
+/// The default game, with its records in a temporary folder; its figures
+/// count only when it was played to its end with no unrecovered fault.
+fn default_game(scene: &Scene) -> Result<crate::game::Report, String> {
     let out = std::env::temp_dir().join(format!("marineblue-bench-game-{}", std::process::id()));
     let cfg = crate::game::GameConfig::new(scene.clone(), out.clone());
-    let r = crate::game::play(&cfg).ok();
+    let r = crate::game::play(&cfg).map_err(|e| e.to_string());
     let _ = std::fs::remove_dir_all(out);
-    r
+    let r = r?;
+    if r.termination == "fault" || r.unrecovered_faults > 0 {
+        return Err(format!(
+            "the default game ended at ply {} with {} unrecovered fault(s): {}",
+            r.plies,
+            r.unrecovered_faults,
+            r.faults
+                .iter()
+                .filter(|f| !f.recovered)
+                .map(|f| f.message.as_str())
+                .collect::<Vec<_>>()
+                .join("; ")
+        ));
+    }
+    Ok(r)
 }

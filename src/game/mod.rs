@@ -703,13 +703,19 @@ impl Game {
     /// The robot's ply: choose, play with the arm, verify with the camera and
     /// correct. `None` on a fault that ends the game.
     fn robot_ply(&mut self, ply: usize) -> Option<PlyRecord> {
+        // The robot's search counts as engine time, failover included.
+        let t_engine = Instant::now();
         let reply = match self.robot_engine.as_mut() {
             Some(e) => match e.best_move(&self.start, &self.moves, &Limits::default()) {
-                Ok(r) => r.mv,
-                Err(first) => self.engine_failover(ply, first)?,
+                Ok(r) => Some(r.mv),
+                Err(first) => self.engine_failover(ply, first),
             },
-            None => self.script[self.moves.len()],
+            None => Some(self.script[self.moves.len()]),
         };
+        if self.robot_engine.is_some() {
+            self.lp.timing.engine_s += t_engine.elapsed().as_secs_f64();
+        }
+        let reply = reply?;
         // Fault injection: a hand reaches over the human's side of the board.
         self.hover_at(self.cfg.intrude, ply, [75.0, 45.0, 70.0]);
         let cal = self.arm.commands.calibration.clone();

@@ -105,9 +105,36 @@ fn open_adapter_loudly() -> Result<wgpu::Adapter, RenderError> {
             desc.backends = *b;
         }
         let instance = wgpu::Instance::new(desc);
-        match pollster::block_on(wgpu::util::initialize_adapter_from_env_or_default(
-            &instance, None,
-        )) {
+        // WGPU_ADAPTER_NAME chosen here: wgpu's own helper panics when no
+        // adapter has that name.
+        if let Some(want) = std::env::var("WGPU_ADAPTER_NAME")
+            .ok()
+            .filter(|w| !w.is_empty())
+        {
+            let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
+            let names: Vec<String> = adapters.iter().map(|a| a.get_info().name).collect();
+            match adapters.into_iter().find(|a| {
+                a.get_info()
+                    .name
+                    .to_lowercase()
+                    .contains(&want.to_lowercase())
+            }) {
+                Some(a) => return Ok(a),
+                None => {
+                    last = format!(
+                        "WGPU_ADAPTER_NAME={want:?} matches no adapter (found: {})",
+                        if names.is_empty() {
+                            "none".to_string()
+                        } else {
+                            names.join(", ")
+                        }
+                    );
+                    continue;
+                }
+            }
+        }
+        match pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default()))
+        {
             Ok(a) => return Ok(a),
             Err(e) => last = e.to_string(),
         }

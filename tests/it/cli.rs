@@ -401,3 +401,25 @@ fn hostile_calibration_values_are_refused_on_load_naming_the_field() {
         );
     }
 }
+
+/// `bench` with a workload that cannot run fails loudly: exit ≠ 0, each
+/// failed workload named, no figures printed as if measured.
+#[test]
+fn bench_fails_loudly_when_a_workload_fails() {
+    let out = Command::new(env!("CARGO_BIN_EXE_marineblue"))
+        .args(["bench", "--json"])
+        .env("WGPU_ADAPTER_NAME", "no-such-adapter")
+        .current_dir(repo_path(""))
+        .output()
+        .expect("binary runs");
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    for w in ["render:", "vision:", "game:", "no-such-adapter"] {
+        assert!(err.contains(w), "names {w}: {err}");
+    }
+    assert!(
+        out.stdout.is_empty(),
+        "no report: {}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+}
