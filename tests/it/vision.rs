@@ -255,3 +255,116 @@ fn real_raspberry_turk_frame_held_out_half() {
         assert_eq!(correct, 32, "trained on {name}; wrong squares: {wrong:?}");
     }
 }
+
+/// The real frame through the whole board layer: corners found from the
+/// pixels, the homography from them, then occupancy. The Raspberry Turk
+/// board has no reference frame (MarineBlue's board has one in the colour
+/// of a1's squares), so the real 480×480 board is set in a frame made of its
+/// own pixels of a1's colour, on a table of its other squares' pixels; every
+/// pixel is from the real camera. (Its colours are inverted: a1 looks light,
+/// and the calibration's "dark square" class is a1's colour.) Calibrated on one half of the squares with the known placement,
+/// read with the corners vision finds itself: the other half 32/32 and the
+/// found corners within 2 px of the true ones.
+#[test]
+fn real_frame_board_found_by_its_corners() {
+    let real: RgbImage = image::open(repo_path("tests/data/rawcapture.png"))
+        .unwrap()
+        .to_rgb8();
+    let label = std::fs::read_to_string(repo_path("tests/data/rawcapture.fen")).unwrap();
+    let layout: Board = label.trim().parse().unwrap();
+    let (sq, frame, margin) = (60u32, 30u32, 50u32);
+    // A 40×40 patch from the centre of an empty square of a1's colour
+    // ((file + rank) even) or of the other colour.
+    let patch = |a1_colour: bool| -> RgbImage {
+        let s = shakmaty::Square::ALL
+            .into_iter()
+            .find(|s| {
+                let even = (u32::from(s.file()) + u32::from(s.rank())) % 2 == 0;
+                even == a1_colour && layout.piece_at(*s).is_none()
+            })
+            .expect("an empty square of that colour");
+        let (x, y) = (
+            u32::from(s.file()) * sq + 10,
+            (7 - u32::from(s.rank())) * sq + 10,
+        );
+        image::imageops::crop_imm(&real, x, y, 40, 40).to_image()
+    };
+    let (frame_px, table_px) = (patch(true), patch(false));
+    let side = 8 * sq + 2 * (frame + margin);
+    let offset = frame + margin;
+    let img = RgbImage::from_fn(side, side, |x, y| {
+        let inside = |lo: u32, hi: u32| x >= lo && x < hi && y >= lo && y < hi;
+        if inside(offset, offset + 8 * sq) {
+            *real.get_pixel(x - offset, y - offset)
+        } else if inside(margin, side - margin) {
+            *frame_px.get_pixel(x % 40, y % 40)
+        } else {
+            *table_px.get_pixel(x % 40, y % 40)
+        }
+    });
+    // The known placement, for calibration only: board squares → pixels.
+    let s = f64::from(sq);
+    let o = f64::from(offset);
+    let src =
+        [[0.0, 0.0], [8.0, 0.0], [8.0, 8.0], [0.0, 8.0]].map(|p| nalgebra::Point2::new(p[0], p[1]));
+    let dst = [
+        [o, o + 8.0 * s],
+        [o + 8.0 * s, o + 8.0 * s],
+        [o + 8.0 * s, o],
+        [o, o],
+    ]
+    .map(|p| nalgebra::Point2::new(p[0], p[1]));
+    let known = board::Homography::from_points(&src, &dst).unwrap();
+    let settings = calibration::CalibrationSettings::default();
+    let ratio = f64::from(frame) / s;
+    let want = Occupancy::from_board(&layout);
+    let halves: [(&str, SquareFilter); 2] =
+        [("files a-d", |f, _| f < 4), ("ranks 5-8", |_, r| r >= 4)];
+    for (name, train) in halves {
+        let (classifier, threshold) = calibration::fit_on_region(
+            &img,
+            &known,
+            &layout,
+            train,
+            settings.max_distance,
+            settings.window_radius,
+        )
+        .unwrap();
+        let mut map = ClassMap {
+            width: img.width(),
+            height: img.height(),
+            classes: Vec::new(),
+        };
+        classifier.classify_into(img.as_raw(), &mut map.classes);
+        let corners = board::find_corners(&map, &mut board::Scratch::default())
+            .unwrap_or_else(|e| panic!("trained on {name}: no board found: {e}"));
+        let (lo, hi) = (f64::from(margin), f64::from(side - margin));
+        for (c, t) in corners.iter().zip([[lo, lo], [hi, lo], [hi, hi], [lo, hi]]) {
+            assert!(
+                (c.x - t[0]).abs() <= 2.0 && (c.y - t[1]).abs() <= 2.0,
+                "trained on {name}: corner {c:?} should be at {t:?} (±2 px)"
+            );
+        }
+        let found = board::board_homography(&corners, board::Orientation { a1_corner: 3 }, ratio)
+            .expect("a homography from the found corners");
+        let (read, _) = board::occupancy(
+            &map,
+            &found,
+            &Window::new(settings.window_radius, 16),
+            threshold,
+        );
+        let wrong: Vec<String> = (0..8)
+            .flat_map(|r| (0..8).map(move |f| (f, r)))
+            .filter(|&(f, r)| !train(f, r) && read.0[r][f] != want.0[r][f])
+            .map(|(f, r)| format!("{}{}", (b'a' + f as u8) as char, r + 1))
+            .collect();
+        eprintln!(
+            "real frame, corners found, trained on {name}: {}/32 held-out squares",
+            32 - wrong.len()
+        );
+        assert!(
+            wrong.is_empty(),
+            "trained on {name}; wrong squares: {wrong:?}"
+        );
+    }
+}
