@@ -194,3 +194,63 @@ fn a_trickling_or_garbage_peer_is_cut_off_at_the_reply_deadline() {
         );
     }
 }
+
+/// Seeded random replies (mangled `ok` / `error` lines, control bytes,
+/// long runs): every command gets an answer or a named error in bounded
+/// time, never a panic.
+#[test]
+fn random_replies_never_panic() {
+    use rand::{Rng, SeedableRng};
+    let (master, _slave, path) = pty();
+    let mut out = master.try_clone().unwrap();
+    let h = std::thread::spawn(move || {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(16);
+        let mut input = BufReader::new(master);
+        let mut line = String::new();
+        let replies: [&[u8]; 8] = [
+            b"ok\n",
+            b"error 104 x\n",
+            b"OK\r\n",
+            b"ok ok\n",
+            b"\x00\xff\n",
+            b"error\n",
+            b"\n",
+            b"okay",
+        ];
+        loop {
+            line.clear();
+            match input.read_line(&mut line) {
+                Ok(0) | Err(_) => return,
+                Ok(_) => {}
+            }
+            let mut r = replies[rng.random_range(0..replies.len())].to_vec();
+            if rng.random_bool(0.1) {
+                r.extend((0..rng.random_range(0..400)).map(|_| rng.random::<u8>()));
+            }
+            if out.write_all(&r).is_err() {
+                return;
+            }
+        }
+    });
+    let mut s = settings();
+    s.reply_timeout = std::time::Duration::from_millis(100);
+    let mut d = SerialDriver::open(&path, s).unwrap();
+    let t0 = std::time::Instant::now();
+    let (mut ok, mut refused, mut port) = (0, 0, 0);
+    for i in 0..200 {
+        match d.send(&format!("move 1 to {i}")) {
+            Ok(()) => ok += 1,
+            Err(DriverError::Refused { .. }) => refused += 1,
+            Err(_) => port += 1,
+        }
+    }
+    drop(d);
+    drop(h);
+    eprintln!("random replies: {ok} ok, {refused} refused, {port} port errors");
+    assert!(ok > 0 && refused > 0, "both kinds of answer seen");
+    assert!(
+        t0.elapsed() < std::time::Duration::from_secs(40),
+        "{:?}",
+        t0.elapsed()
+    );
+}
