@@ -500,7 +500,7 @@ fn engine_speed() -> Result<f64, String> {
 fn default_game(scene: &Scene) -> Result<crate::game::Report, String> {
     let out = std::env::temp_dir().join(format!("marineblue-bench-game-{}", std::process::id()));
     let cfg = crate::game::GameConfig::new(scene.clone(), out.clone());
-    let r = crate::game::play(&cfg).map_err(|e| e.to_string());
+    let r = crate::rig::play_twin(&cfg).map_err(|e| e.to_string());
     let _ = std::fs::remove_dir_all(out);
     let r = r?;
     if r.termination == "fault" || r.unrecovered_faults > 0 {

@@ -380,6 +380,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 max_plies,
                 out: out.clone(),
                 save_frames: frames,
+                opponent_name: String::new(),
+                opponent_timeout_s: 600.0,
                 replay: None,
                 resume,
                 bump,
@@ -387,7 +389,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 linger,
                 intrude,
             };
-            let report = marineblue::game::play(&cfg)?;
+            let report = marineblue::rig::play_twin(&cfg)?;
             print_report(&report, &out, json)?;
             Ok(if report.unrecovered_faults == 0 {
                 ExitCode::SUCCESS
@@ -426,6 +428,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 max_plies: usize::MAX,
                 out: out.clone(),
                 save_frames: frames,
+                opponent_name: String::new(),
+                opponent_timeout_s: 600.0,
                 replay: Some((g.start.clone(), g.moves.clone(), g.result.clone())),
                 resume: None,
                 bump: None,
@@ -433,7 +437,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 linger: None,
                 intrude: None,
             };
-            let report = marineblue::game::play(&cfg)?;
+            let report = marineblue::rig::play_twin(&cfg)?;
             print_report(&report, &out, json)?;
             let end = shakmaty::Position::board(&g.final_position()).to_string();
             let ok = report.unrecovered_faults == 0

@@ -239,3 +239,84 @@ impl RobotArm {
         Ok(())
     }
 }
+
+// ── Games in the twin ───────────────────────────────────────────────────
+
+use crate::game::{GameConfig, GameError, HumanSpec, Report};
+use crate::sim::person::{PersonPlan, SimPerson};
+use crate::sim::table::{TwinFaults, TwinTable};
+
+/// Where the game starts and what has been played (a replay's start, a
+/// resumed game's start and moves, or the standard start).
+fn game_so_far(cfg: &GameConfig) -> (shakmaty::Chess, Vec<shakmaty::Move>) {
+    match (&cfg.replay, &cfg.resume) {
+        (Some((s, _, _)), _) => (s.clone(), Vec::new()),
+        (None, Some((s, m))) => (s.clone(), m.clone()),
+        (None, None) => (shakmaty::Chess::default(), Vec::new()),
+    }
+}
+
+/// The twin's table for a game: the world set up as the game stands, its
+/// camera, and the simulated person across the board — who plays the
+/// `human` spec (a replay's moves when replaying) with the fault plan of
+/// the config's `illegal_at` / `linger`; the twin stages `intrude` and
+/// `bump` itself. The loop is told none of it.
+///
+/// # Errors
+/// No graphics adapter, or the person's engine cannot start.
+pub fn twin_table(cfg: &GameConfig) -> Result<TwinTable, GameError> {
+    use shakmaty::Position;
+    let (start, moves) = game_so_far(cfg);
+    let mut now = start.clone();
+    for m in &moves {
+        now.play_unchecked(*m);
+    }
+    let spec = match &cfg.replay {
+        Some((_, all, _)) => HumanSpec::Pgn(all.clone()),
+        None => cfg.human.clone(),
+    };
+    let plan = PersonPlan {
+        illegal_at: cfg.illegal_at,
+        linger: cfg.linger,
+        ..PersonPlan::default()
+    };
+    let person = SimPerson::new(spec, !cfg.robot_color, start, &moves, plan, cfg.seed)?;
+    let mut table = TwinTable::new(
+        World::new(&cfg.scene, now.board(), cfg.seed),
+        Camera::new(&cfg.scene, cfg.seed).map_err(RigError::from)?,
+        Some(person),
+    );
+    table.faults = TwinFaults {
+        intrude: cfg.intrude,
+        bump: cfg.bump,
+    };
+    Ok(table)
+}
+
+/// The name the records give the twin's person.
+pub fn person_name(cfg: &GameConfig, table: &TwinTable) -> String {
+    if cfg.replay.is_some() {
+        return "human (replaying)".into();
+    }
+    table
+        .person
+        .as_ref()
+        .map_or_else(|| "nobody".into(), |p| p.name())
+}
+
+/// Plays one game in the twin: calibrates vision and the robot there,
+/// builds the twin's table and plays on it (see [`crate::game::play_on`]).
+///
+/// # Errors
+/// Set-up failures (no graphics adapter, engines that cannot start, an unwritable out dir).
+pub fn play_twin(cfg: &GameConfig) -> Result<Report, GameError> {
+    let scene = &cfg.scene;
+    let t_cal = std::time::Instant::now();
+    let vision_cal = calibrate_vision(scene, cfg.seed)?;
+    let robot_cal = calibrate_robot(scene, cfg.seed)?;
+    let calibration_s = t_cal.elapsed().as_secs_f64();
+    let table = twin_table(cfg)?;
+    let mut cfg = cfg.clone();
+    cfg.opponent_name = person_name(&cfg, &table);
+    crate::game::play_on(&cfg, Box::new(table), vision_cal, robot_cal, calibration_s)
+}

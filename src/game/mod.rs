@@ -2,26 +2,26 @@
 //! when the human has moved (seen by vision only), compute the reply, play it
 //! with the arm, verify it with the camera; repeat until the game ends.
 //!
-//! The simulated human plays its moves with the twin's hand and declares its
-//! promotion piece as a person would. The loop learns the human's move only
-//! through vision; ground truth is used only to measure (placement error, the
-//! true final board).
+//! The loop plays on a [`seams::Table`]: a camera, a controller port, an
+//! opponent and a clock. It never chooses the opponent's move: it says
+//! "your turn" and watches the board until a stable legal change shows the
+//! move; an illegal change that stays gets "redo your move"; a promotion
+//! gets the question "which piece?". Ground truth (on the twin) is used only
+//! to measure (placement error, the true final board, vision's mistakes).
 
 use std::path::PathBuf;
 use std::time::Instant;
 
-use rand::{Rng, SeedableRng};
 use serde::Serialize;
 use shakmaty::{CastlingMode, Chess, Color, Move, Position, Role};
 
 mod safety;
-pub mod table;
+pub mod seams;
 
 use crate::engine::{Engine, EngineSpec, Limits};
-use crate::render::Camera;
 use crate::rig::{self, RobotArm};
+use crate::robot::telemetry::{SetPoints, Tracked};
 use crate::scene::Scene;
-use crate::sim::World;
 use crate::vision::board::Occupancy;
 use crate::vision::position::{self, Debounce, Inference};
 use crate::vision::{Reading, Vision, VisionError};
@@ -86,8 +86,13 @@ pub struct GameConfig {
     pub replay: Option<(Chess, Vec<Move>, String)>,
     /// Resume: the game so far (start position and moves), e.g. from `DIR/game.pgn`.
     pub resume: Option<(Chess, Vec<Move>)>,
-    /// Fault injection for testing recovery: after the robot's move at this
-    /// ply, the piece it placed is pushed by (dx, dy) mm.
+    /// The opponent's name for the records (the table knows who sits there).
+    pub opponent_name: String,
+    /// How long the loop waits for the opponent's move before it gives up
+    /// (a fault; the game is adjourned, not lost), seconds of table time.
+    pub opponent_timeout_s: f64,
+    /// Twin only (read where the twin's table is built, never by the loop):
+    /// after the robot's move at this ply, the piece it placed is pushed by (dx, dy) mm.
     pub bump: Option<(usize, [f64; 2])>,
     /// Fault injection: at this human ply the person first makes an illegal move.
     pub illegal_at: Option<usize>,
@@ -114,6 +119,8 @@ impl GameConfig {
             max_plies: 200,
             out,
             save_frames: false,
+            opponent_name: "opponent".into(),
+            opponent_timeout_s: 600.0,
             replay: None,
             resume: None,
             bump: None,
@@ -277,6 +284,14 @@ fn correction(
     }
 }
 
+/// An illegal reading must stand this long before the loop says "redo your
+/// move" (castling's two touches, a piece put down and picked up again).
+pub const ILLEGAL_PATIENCE_S: f64 = 3.0;
+/// After this long with no change the opponent is reminded, seconds.
+pub const PATIENCE_S: f64 = 60.0;
+/// How long the opponent has to say which piece a pawn becomes, seconds.
+pub const PROMOTION_TIMEOUT_S: f64 = 30.0;
+
 /// Frames between vision readings while waiting for the board to settle, seconds of sim time.
 const READ_INTERVAL_S: f64 = 0.2;
 /// Longest the loop waits for a stable, unoccluded reading, seconds of sim time.
@@ -300,7 +315,9 @@ pub(crate) struct Loop {
     timing: WallBreakdown,
     /// A small copy of the last verified frame of every ply.
     thumbnails: Vec<image::RgbImage>,
-    table: Box<dyn table::Table>,
+    table: Box<dyn seams::Table>,
+    /// What the host has told the controller (the safety mask and the GUI use it).
+    set_points: SetPoints,
     vision: Vision,
     debounce: Debounce,
     frame: image::RgbImage,
@@ -326,10 +343,21 @@ impl Loop {
                 frame: &self.frame,
                 reading: reading.as_ref(),
                 classes: self.vision.class_map(),
-                commanded_units: std::array::from_fn(|i| self.table.commanded_units(i)),
+                commanded_units: self.set_points.targets(),
             });
         }
         Ok(reading)
+    }
+
+    /// Stores the last frame under `OUT/frames/` when asked to (`--frames`).
+    fn save_frame(&mut self) {
+        if self.save_frames {
+            let p = self
+                .out
+                .join(format!("frames/{:05}.png", self.frames_saved));
+            let _ = self.frame.save(p);
+            self.frames_saved += 1;
+        }
     }
 
     /// Takes frames until `debounce` accepts an unoccluded reading.
@@ -338,13 +366,7 @@ impl Loop {
         let t0 = self.table.now_s();
         loop {
             let reading = self.look()?;
-            if self.save_frames {
-                let p = self
-                    .out
-                    .join(format!("frames/{:05}.png", self.frames_saved));
-                let _ = self.frame.save(p);
-                self.frames_saved += 1;
-            }
+            self.save_frame();
             let reading = match reading {
                 Ok(r) if !r.occluded => Some(r.occupancy),
                 _ => None,
@@ -360,38 +382,6 @@ impl Loop {
     }
 }
 
-/// Plays one game in the twin: calibrates vision and the robot there, builds
-/// the twin's table and plays on it (see [`play_on`]).
-///
-/// # Errors
-/// Set-up failures (no graphics adapter, engines that cannot start, an unwritable out dir).
-pub fn play(cfg: &GameConfig) -> Result<Report, GameError> {
-    let scene = &cfg.scene;
-    let t_cal = Instant::now();
-    let vision_cal = rig::calibrate_vision(scene, cfg.seed)?;
-    let robot_cal = rig::calibrate_robot(scene, cfg.seed)?;
-    let calibration_s = t_cal.elapsed().as_secs_f64();
-    play_on(
-        cfg,
-        Box::new(twin_table(cfg)?),
-        vision_cal,
-        robot_cal,
-        calibration_s,
-    )
-}
-
-/// The twin's table for a game: the world set up as the game starts (the
-/// standard start, a replay's start or a resumed game's position) and its camera.
-///
-/// # Errors
-/// No graphics adapter.
-pub fn twin_table(cfg: &GameConfig) -> Result<table::TwinTable, GameError> {
-    Ok(table::TwinTable::new(
-        World::new(&cfg.scene, &initial_board(cfg), cfg.seed),
-        Camera::new(&cfg.scene, cfg.seed).map_err(rig::RigError::from)?,
-    ))
-}
-
 /// Plays one game on any table (the twin, or a real camera, controller port
 /// and person) with the given calibrations, and writes `game.pgn` (after
 /// every ply), `report.json` and the contact sheet.
@@ -400,7 +390,7 @@ pub fn twin_table(cfg: &GameConfig) -> Result<table::TwinTable, GameError> {
 /// Set-up failures (engines that cannot start, an unwritable out dir).
 pub fn play_on(
     cfg: &GameConfig,
-    table: Box<dyn table::Table>,
+    table: Box<dyn seams::Table>,
     vision_cal: crate::vision::calibration::VisionCalibration,
     robot_cal: crate::robot::calibration::RobotCalibration,
     calibration_s: f64,
@@ -433,10 +423,6 @@ pub struct Game {
     lp: Loop,
     arm: RobotArm,
     robot_engine: Option<Box<dyn Engine>>,
-    human_engine: Option<Box<dyn Engine>>,
-    /// Plays the human once a PGN's moves stop fitting the game.
-    pgn_fallback: Option<Box<dyn Engine>>,
-    rng: rand_pcg::Pcg64,
     start: Chess,
     /// Both sides' moves when replaying.
     script: Vec<Move>,
@@ -462,7 +448,7 @@ impl Game {
     /// Engines that cannot start, an unwritable out dir.
     pub fn new(
         cfg: GameConfig,
-        table: Box<dyn table::Table>,
+        table: Box<dyn seams::Table>,
         vision_cal: crate::vision::calibration::VisionCalibration,
         robot_cal: crate::robot::calibration::RobotCalibration,
         calibration_s: f64,
@@ -475,10 +461,13 @@ impl Game {
         }
         let debounce = Debounce::new(vision_cal.debounce_frames);
         let [frame_w, frame_h] = vision_cal.resolution;
+        // The operator leaves the arm parked: the host starts from there.
+        let park = robot_cal.park_units.map(f64::from);
         let mut lp = Loop {
             timing: WallBreakdown::default(),
             thumbnails: Vec::new(),
             table,
+            set_points: SetPoints::new(park, crate::robot::robix::Dialect::Lpt),
             vision: Vision::new(vision_cal),
             debounce,
             frame: image::RgbImage::new(frame_w, frame_h),
@@ -498,11 +487,6 @@ impl Game {
         if let Some(e) = robot_engine.as_mut() {
             e.new_game()?;
         }
-        let human_engine: Option<Box<dyn Engine>> = match (&cfg.human, replaying) {
-            (HumanSpec::Engine(s), false) => Some(s.open()?),
-            _ => None,
-        };
-        let rng = rand_pcg::Pcg64::seed_from_u64(cfg.seed ^ 0x0048_554d_414e);
         let (start, script) = match (&cfg.replay, &cfg.resume) {
             (Some((s, m, _)), _) => (s.clone(), m.clone()),
             // A resumed game keeps its own start (a FEN game's SetUp/FEN).
@@ -522,12 +506,7 @@ impl Game {
         let robot_name = robot_engine
             .as_ref()
             .map_or_else(|| "robot (replaying)".to_string(), |e| e.name());
-        let human_name = match (&human_engine, replaying, &cfg.human) {
-            (_, true, _) => "human (replaying)".to_string(),
-            (Some(e), _, _) => e.name(),
-            (None, _, HumanSpec::Pgn(_)) => "human (from a PGN)".into(),
-            (None, _, _) => "random mover".into(),
-        };
+        let human_name = cfg.opponent_name.clone();
         let (white, black) = if cfg.robot_color == Color::White {
             (robot_name, human_name)
         } else {
@@ -538,9 +517,6 @@ impl Game {
             lp,
             arm,
             robot_engine,
-            human_engine,
-            pgn_fallback: None,
-            rng,
             start,
             script,
             pos,
@@ -594,8 +570,25 @@ impl Game {
     }
 
     /// The table the game plays on (between plies: e.g. to jog the arm or take a frame).
-    pub fn table(&mut self) -> &mut dyn table::Table {
+    pub fn table(&mut self) -> &mut dyn seams::Table {
         self.lp.table.as_mut()
+    }
+
+    /// What the host has told the controller.
+    pub fn set_points(&self) -> &SetPoints {
+        &self.lp.set_points
+    }
+
+    /// Runs `f` with the controller port, every command it sends followed
+    /// by the host's telemetry (the GUI jogs the arm between plies this way).
+    pub fn with_port<R>(&mut self, f: impl FnOnce(&mut dyn crate::robot::driver::ServoDriver) -> R) -> R {
+        let lp = &mut self.lp;
+        let mut port = lp.table.port();
+        let mut tracked = Tracked {
+            inner: port.as_mut(),
+            set_points: &mut lp.set_points,
+        };
+        f(&mut tracked)
     }
 
     /// The robot control of this game (its calibration, the last script).
@@ -619,17 +612,19 @@ impl Game {
         self.arm.commands.calibration = cal;
     }
 
-    /// At the next human ply the person first makes a move no rule allows
-    /// (then puts it back and plays): a rehearsal of "redo your move".
-    /// Returns that ply.
-    pub fn stage_illegal_human_move(&mut self) -> usize {
+    /// At the next human ply the (simulated) person first makes a move no
+    /// rule allows: a rehearsal of "redo your move". Returns that ply, or
+    /// `None` on a table with no simulated person.
+    pub fn stage_illegal_human_move(&mut self) -> Option<usize> {
         let mut ply = self.moves.len() + 1;
-        let robot_to_move = self.pos.turn() == self.cfg.robot_color;
-        if robot_to_move {
+        if self.pos.turn() == self.cfg.robot_color {
             ply += 1;
         }
-        self.cfg.illegal_at = Some(ply);
-        ply
+        self.lp
+            .table
+            .extras_mut()
+            .is_some_and(|x| x.stage_illegal_move())
+            .then_some(ply)
     }
 
     /// Called with every frame the game takes (a GUI shows them live).
@@ -663,7 +658,7 @@ impl Game {
         let played = if self.pos.turn() == self.cfg.robot_color {
             self.robot_ply(ply)
         } else {
-            self.human_ply(ply)
+            self.opponent_ply(ply)
         };
         let Some(mut record) = played else {
             self.termination = Some("fault".into());
@@ -677,18 +672,6 @@ impl Game {
         self.records.push(record);
         self.write_pgn("*")?;
         Ok(self.records.last())
-    }
-
-    /// Stages a hovering hand at `at_mm` when `planned` names this ply
-    /// (ply, seconds); returns whether it did.
-    fn hover_at(&mut self, planned: Option<(usize, f64)>, ply: usize, at_mm: [f64; 3]) -> bool {
-        match planned {
-            Some((p, seconds)) if p == ply => self
-                .lp
-                .table
-                .inject(&self.pos, table::Injection::Hover { at_mm, seconds }),
-            _ => false,
-        }
     }
 
     fn fault(&mut self, ply: usize, kind: &str, message: String, recovered: bool) {
@@ -716,8 +699,6 @@ impl Game {
             self.lp.timing.engine_s += t_engine.elapsed().as_secs_f64();
         }
         let reply = reply?;
-        // Fault injection: a hand reaches over the human's side of the board.
-        self.hover_at(self.cfg.intrude, ply, [75.0, 45.0, 70.0]);
         let cal = self.arm.commands.calibration.clone();
         let square_mm = self.cfg.scene.board.square_mm;
         let (played, paused_s) = {
@@ -744,21 +725,13 @@ impl Game {
             p
         };
         let expected = Occupancy::from_board(after.board());
-        if let Some((bump_ply, d)) = self.cfg.bump {
-            // Fault injection: something knocks the piece just placed.
-            if bump_ply == ply {
-                if let Some(square) = placed_square(&reply, self.pos.turn()) {
-                    self.lp
-                        .table
-                        .inject(&self.pos, table::Injection::Bump { square, d });
-                    self.lp.table.settle();
-                }
-            }
-        }
         let retries = self.verify(ply, &after, &expected);
-        let placement = placed_square(&reply, self.pos.turn())
-            .and_then(|sq| self.lp.table.placement_error_mm(sq))
-            .or_else(|| self.lp.table.placement_error_mm(reply.to()));
+        // Twin only, for the report: how far from its square's centre the piece stands.
+        let placement = self.lp.table.extras().and_then(|x| {
+            placed_square(&reply, self.pos.turn())
+                .and_then(|sq| x.placement_error_mm(sq))
+                .or_else(|| x.placement_error_mm(reply.to()))
+        });
         if let Some(e) = placement {
             self.placement_errors.push(e);
         }
@@ -883,123 +856,110 @@ impl Game {
         }
     }
 
-    /// What the human plays next (engine, PGN, random mover or the replay).
-    /// `None` on a fault that ends the game.
-    fn human_choice(&mut self, ply: usize) -> Option<Move> {
-        if self.replaying() {
-            return Some(self.script[self.moves.len()]);
-        }
-        if let Some(e) = self.human_engine.as_mut() {
-            let t_engine = Instant::now();
-            let choice = e.best_move(&self.start, &self.moves, &Limits::default());
-            self.lp.timing.engine_s += t_engine.elapsed().as_secs_f64();
-            return match choice {
-                Ok(r) => Some(r.mv),
-                Err(err) => {
-                    self.fault(ply, "human", err.to_string(), false);
-                    None
-                }
-            };
-        }
-        let pgn_move = match &self.cfg.human {
-            HumanSpec::Pgn(pgn) => Some(
-                pgn.get(self.moves.len())
-                    .filter(|m| self.pos.is_legal(**m))
-                    .copied(),
-            ),
-            _ => None,
-        };
-        match pgn_move {
-            Some(Some(m)) => Some(m),
-            Some(None) => {
-                if self.pgn_fallback.is_none() {
-                    self.fault(ply, "human", "the PGN's move does not fit this game (or it ended): the built-in engine plays the human from here".into(), true);
-                    self.pgn_fallback =
-                        Some(Box::new(crate::engine::builtin::Builtin::new(Limits {
-                            depth: Some(2),
-                            ..Limits::default()
-                        })));
-                }
-                self.pgn_fallback
-                    .as_mut()
-                    .and_then(|e| {
-                        e.best_move(&self.start, &self.moves, &Limits::default())
-                            .ok()
-                    })
-                    .map(|r| r.mv)
-            }
-            None => {
-                let legal = self.pos.legal_moves();
-                Some(legal[self.rng.random_range(0..legal.len())])
-            }
-        }
-    }
-
-    /// The human's ply: they play on the board; vision alone says what it was.
-    /// `None` on a fault that ends the game.
-    fn human_ply(&mut self, ply: usize) -> Option<PlyRecord> {
-        let mv = self.human_choice(ply)?;
-        if self.cfg.illegal_at == Some(ply) {
-            // Fault injection: the person first makes a move no rule allows.
-            if self.lp.table.inject(&self.pos, table::Injection::Illegal) {
-                self.lp.table.settle();
-                let verdict = self
-                    .lp
-                    .stable_reading()
-                    .map(|o| position::infer(&self.pos, &o, Role::Queen));
-                let redo = matches!(verdict, Ok(Inference::Illegal { .. }));
-                self.fault(ply, "redo-your-move", format!("an illegal change was seen ({verdict:?}): redo your move; the game state is unchanged"), redo);
-                // The person puts the piece back, then plays a proper move.
-                self.lp
-                    .table
-                    .inject(&self.pos, table::Injection::UndoIllegal);
-                self.lp.table.settle();
-            } else {
-                self.fault(ply, "inject", "no illegal move to make here".into(), true);
-            }
-        }
-        // The opponent says "done" when the last piece is let go; from
-        // here on only vision decides.
-        if let Err(message) = self.lp.table.opponent_plays(&mv) {
-            self.fault(ply, "hand", message, false);
-            return None;
-        }
-        // Fault injection: the hand comes back over the board and stays.
-        if self.hover_at(self.cfg.linger, ply, [120.0, 120.0, 70.0]) {
-            self.lp.table.wait(1.0);
-        }
-        self.lp.table.settle();
-        let declared = mv.promotion().unwrap_or(Role::Queen);
-        let seen = match self.lp.stable_reading() {
-            Ok(o) => match position::infer(&self.pos, &o, declared) {
-                Inference::Move(m) => m,
-                other => {
-                    self.vision_mismatches += 1;
-                    self.fault(
-                        ply,
-                        "vision",
-                        format!("human move not recognised: {other:?}"),
-                        false,
-                    );
+    /// The opponent's ply: "your turn", then watch the board until a
+    /// stable legal change shows their move. An illegal change that stays
+    /// [`ILLEGAL_PATIENCE_S`] gets "redo your move" (the state unchanged;
+    /// the loop then accepts the position before or a legal successor);
+    /// no change gets a reminder every [`PATIENCE_S`]; a promotion gets
+    /// "which piece?". `None` on a fault that ends the game: no move within
+    /// the opponent timeout, or no camera.
+    fn opponent_ply(&mut self, ply: usize) -> Option<PlyRecord> {
+        let robot_played = self
+            .records
+            .last()
+            .filter(|r| r.by == "robot")
+            .map(|r| r.san.clone());
+        self.lp.table.your_turn(robot_played.as_deref());
+        let t0 = self.lp.table.now_s();
+        let mut reminded = t0;
+        // The illegal reading being watched, and since when; the one told about.
+        let mut illegal: Option<(Occupancy, f64)> = None;
+        let mut told: Option<Occupancy> = None;
+        let mut redo_fault: Option<usize> = None;
+        self.lp.debounce.reset();
+        let seen = loop {
+            let reading = match self.lp.look() {
+                Ok(r) => r,
+                Err(e) => {
+                    self.fault(ply, "camera", e, false);
                     return None;
                 }
-            },
-            Err(e) => {
-                self.fault(ply, "vision", e, false);
+            };
+            self.lp.save_frame();
+            let now = self.lp.table.now_s();
+            let unoccluded = match reading {
+                Ok(r) if !r.occluded => Some(r.occupancy),
+                _ => None,
+            };
+            if let Some(o) = self.lp.debounce.feed(unoccluded) {
+                match position::infer(&self.pos, &o, Role::Queen) {
+                    Inference::Move(m) => break self.with_promotion_piece(m),
+                    Inference::NoChange => illegal = None,
+                    Inference::Illegal { .. } | Inference::Ambiguous(_) => match illegal {
+                        Some((prev, since)) if prev == o => {
+                            if now - since >= ILLEGAL_PATIENCE_S && told != Some(o) {
+                                told = Some(o);
+                                let why = format!(
+                                    "the board shows {}, which no legal move from {} gives",
+                                    o.field(),
+                                    Occupancy::from_board(self.pos.board()).field()
+                                );
+                                self.lp.table.redo_your_move(&why);
+                                self.fault(
+                                    ply,
+                                    "redo-your-move",
+                                    format!("{why}: redo your move; the game state is unchanged"),
+                                    false,
+                                );
+                                redo_fault = Some(self.faults.len() - 1);
+                            }
+                        }
+                        _ => illegal = Some((o, now)),
+                    },
+                }
+            }
+            if now - t0 > self.cfg.opponent_timeout_s {
+                self.fault(
+                    ply,
+                    "opponent",
+                    format!(
+                        "no move seen in {:.0} s: the game is adjourned",
+                        self.cfg.opponent_timeout_s
+                    ),
+                    false,
+                );
                 return None;
             }
+            if now - reminded >= PATIENCE_S {
+                reminded = now;
+                self.lp.table.remind(now - t0);
+            }
+            self.lp.table.wait(READ_INTERVAL_S);
         };
-        if seen != mv {
+        if let Some(k) = redo_fault {
+            self.faults[k].recovered = true;
+        }
+        // Twin only, for the report: what the person meant to play.
+        let intended = self
+            .lp
+            .table
+            .extras()
+            .and_then(|x| x.opponent_intended());
+        if intended.is_some_and(|m| m != seen) {
             self.vision_mismatches += 1;
         }
         let san = shakmaty::san::San::from_move(&self.pos, seen).to_string();
+        self.lp.table.move_seen(&san);
         self.arm.note_other_move(self.pos.board(), &seen);
         self.pos.play_unchecked(seen);
         self.moves.push(seen);
         Some(PlyRecord {
             ply,
             by: "human".into(),
-            uci: mv.to_uci(CastlingMode::Standard).to_string(),
+            uci: intended
+                .unwrap_or(seen)
+                .to_uci(CastlingMode::Standard)
+                .to_string(),
             san,
             detected_uci: Some(seen.to_uci(CastlingMode::Standard).to_string()),
             placement_error_mm: None,
@@ -1007,6 +967,34 @@ impl Game {
             sim_seconds: 0.0,
             wall_ms: 0,
         })
+    }
+
+    /// A promotion seen on the board: vision sees a pawn's colour, not the
+    /// piece, so the opponent is asked (a queen when they do not answer).
+    fn with_promotion_piece(&mut self, m: Move) -> Move {
+        let Move::Normal {
+            role,
+            from,
+            capture,
+            to,
+            promotion: Some(_),
+        } = m
+        else {
+            return m;
+        };
+        let piece = self
+            .lp
+            .table
+            .promotion(to, PROMOTION_TIMEOUT_S)
+            .filter(|r| matches!(r, Role::Queen | Role::Rook | Role::Bishop | Role::Knight))
+            .unwrap_or(Role::Queen);
+        Move::Normal {
+            role,
+            from,
+            capture,
+            to,
+            promotion: Some(piece),
+        }
     }
 
     /// The game's result as PGN writes it (`*` while it goes on).
@@ -1069,7 +1057,7 @@ impl Game {
         self.write_pgn(&result)?;
         let cfg = &self.cfg;
         let lp = &self.lp;
-        let truth = lp.table.truth().unwrap_or_default();
+        let truth = lp.table.extras().map(|x| x.truth()).unwrap_or_default();
         let errors = &self.placement_errors;
         let robot_moves = self.records.iter().filter(|r| r.by == "robot").count();
         let wall_seconds = self.t_wall.elapsed().as_secs_f64();
@@ -1142,22 +1130,6 @@ fn placed_square(m: &Move, color: Color) -> Option<shakmaty::Square> {
         }
         _ => Some(m.to()),
     }
-}
-
-/// The board the twin starts with: the replay's start, the resumed game's
-/// current position, or the standard start.
-fn initial_board(cfg: &GameConfig) -> shakmaty::Board {
-    if let Some((s, _, _)) = &cfg.replay {
-        return s.board().clone();
-    }
-    if let Some((s, moves)) = &cfg.resume {
-        let mut p = s.clone();
-        for m in moves {
-            p.play_unchecked(*m);
-        }
-        return p.board().clone();
-    }
-    shakmaty::Board::default()
 }
 
 /// How a finished position ended: checkmate or stalemate (`None` otherwise).

@@ -7,12 +7,15 @@
 //! second of sim time) and waits, pausing, while a square the arm is not over
 //! shows *other* pixels. Which squares the arm is over comes from robot
 //! control's own knowledge: the calibrated forward kinematics of the servo
-//! set-points it commanded, mapped into board squares by the trained board map.
+//! set-points the host commanded (host-side telemetry: every pose along the
+//! last motion, from where it started to its target), mapped into board
+//! squares by the trained board map. No controller read-back is needed.
 //! Motion already issued finishes (the controller cannot be stopped mid-move);
 //! the command layer's moves are short, so a pause takes effect within a step.
 
 use crate::robot::calibration::RobotCalibration;
 use crate::robot::driver::{DriverError, ServoDriver};
+use crate::robot::telemetry::Tracked;
 
 use super::Loop;
 
@@ -51,11 +54,25 @@ impl<'a> GuardedDriver<'a> {
         }
     }
 
-    /// Squares (file, rank) the arm is over, from the commanded set-points.
+    /// Squares (file, rank) the arm may be over: along the last motion the
+    /// host commanded.
     fn arm_squares(&self) -> [[bool; 8]; 8] {
+        let mut mask = [[false; 8]; 8];
+        for units in self.lp.set_points.sweep(4) {
+            let m = self.arm_squares_at(&units);
+            for r in 0..8 {
+                for f in 0..8 {
+                    mask[r][f] |= m[r][f];
+                }
+            }
+        }
+        mask
+    }
+
+    /// Squares (file, rank) the arm is over at these set-points.
+    fn arm_squares_at(&self, units: &[f64; 5]) -> [[bool; 8]; 8] {
         let cal = self.calibration;
         let arm = cal.arm_model();
-        let units: Vec<f64> = (0..4).map(|i| self.lp.table.commanded_units(i)).collect();
         let j: Vec<f64> = (0..4).map(|i| cal.maps[i].angle_deg(units[i])).collect();
         let [l1, l2, l3] = [arm.l1_mm, arm.l2_mm, arm.effective_length_mm(j[3])];
         let (h1, h2, h3) = (
@@ -118,7 +135,7 @@ impl<'a> GuardedDriver<'a> {
                     seconds: CLEAR_TIMEOUT_S,
                 });
             }
-            self.lp.table.driver().pause(0.25)?;
+            self.lp.table.port().pause(0.25)?;
             self.paused_s += 0.25;
         }
         Ok(())
@@ -128,12 +145,24 @@ impl<'a> GuardedDriver<'a> {
 impl ServoDriver for GuardedDriver<'_> {
     fn send(&mut self, native: &str) -> Result<(), DriverError> {
         self.wait_until_clear()?;
-        self.lp.table.driver().send(native)
+        let lp = &mut *self.lp;
+        let mut port = lp.table.port();
+        Tracked {
+            inner: port.as_mut(),
+            set_points: &mut lp.set_points,
+        }
+        .send(native)
     }
     fn wait_motion(&mut self) -> Result<(), DriverError> {
-        self.lp.table.driver().wait_motion()
+        let lp = &mut *self.lp;
+        let mut port = lp.table.port();
+        Tracked {
+            inner: port.as_mut(),
+            set_points: &mut lp.set_points,
+        }
+        .wait_motion()
     }
     fn pause(&mut self, seconds: f64) -> Result<(), DriverError> {
-        self.lp.table.driver().pause(seconds)
+        self.lp.table.port().pause(seconds)
     }
 }

@@ -26,7 +26,10 @@ use serde::{Deserialize, Serialize};
 use shakmaty::{Board, Color, Position, Square};
 
 use crate::engine::EngineSpec;
-use crate::game::table::{Table, TwinTable};
+use crate::game::seams::{ControllerPort, Table};
+use crate::robot::driver::ServoDriver;
+use crate::robot::telemetry::{SetPoints, Tracked};
+use crate::sim::table::TwinTable;
 use crate::game::{Game, GameConfig};
 use crate::render::Camera;
 use crate::rig;
@@ -380,7 +383,7 @@ pub struct ReadingView {
 enum Stage {
     Game(Box<Game>),
     /// The board cleared for robot calibration.
-    Bench(Box<TwinTable>),
+    Bench(Box<TwinTable>, SetPoints),
 }
 
 #[derive(Default)]
@@ -631,7 +634,31 @@ impl Workbench {
     fn table(&mut self) -> &mut dyn Table {
         match &mut self.stage {
             Stage::Game(g) => g.table(),
-            Stage::Bench(t) => t.as_mut(),
+            Stage::Bench(t, _) => t.as_mut(),
+        }
+    }
+
+    /// The set-point the host last sent to a servo (0-based): host-side
+    /// telemetry, as over any controller port.
+    fn set_point(&self, servo: usize) -> f64 {
+        match &self.stage {
+            Stage::Game(g) => g.set_points().target(servo),
+            Stage::Bench(_, sp) => sp.target(servo),
+        }
+    }
+
+    /// Runs `f` with the controller port, the host's telemetry following.
+    fn with_port<R>(&mut self, f: impl FnOnce(&mut dyn ServoDriver) -> R) -> R {
+        match &mut self.stage {
+            Stage::Game(g) => g.with_port(f),
+            Stage::Bench(t, sp) => {
+                let mut port = t.port();
+                let mut tracked = Tracked {
+                    inner: port.as_mut(),
+                    set_points: sp,
+                };
+                f(&mut tracked)
+            }
         }
     }
 
@@ -732,7 +759,9 @@ impl Workbench {
             }
             Action::StageIllegalMove => {
                 let g = self.game()?;
-                let ply = g.stage_illegal_human_move();
+                let ply = g
+                    .stage_illegal_human_move()
+                    .ok_or("this table has no simulated person to rehearse with")?;
                 Ok(format!(
                     "at ply {ply} the person will first make an illegal move"
                 ))
@@ -787,11 +816,21 @@ impl Workbench {
             }
             Action::RobotClearBoard => {
                 let scene = &self.cfg.scene;
+                // The arm stays where it is: the host keeps its set-points.
+                let here: [f64; 5] = std::array::from_fn(|i| self.set_point(i));
+                let mut world = World::new(scene, &Board::empty(), self.cfg.seed);
+                for (i, u) in here.iter().enumerate() {
+                    world.arm.controller.set_position(i, *u);
+                }
                 let table = TwinTable::new(
-                    World::new(scene, &Board::empty(), self.cfg.seed),
+                    world,
                     Camera::new(scene, self.cfg.seed).map_err(|e| e.to_string())?,
+                    None,
                 );
-                self.stage = Stage::Bench(Box::new(table));
+                self.stage = Stage::Bench(
+                    Box::new(table),
+                    SetPoints::new(here, crate::robot::robix::Dialect::Lpt),
+                );
                 self.playing = false;
                 self.look();
                 Ok("the board is cleared for robot calibration (New game sets the pieces up again)".into())
@@ -801,7 +840,7 @@ impl Workbench {
                 if !(1..=5).contains(&servo) {
                     return Err(format!("servo {servo}: the arm has servos 1 to 5"));
                 }
-                let now = self.table().commanded_units(servo - 1).round() as i32;
+                let now = self.set_point(servo - 1).round() as i32;
                 let target = now.saturating_add(delta);
                 self.move_servos(&[(servo, target)])?;
                 Ok(String::new())
@@ -845,7 +884,7 @@ impl Workbench {
                     return Err(format!("corner {corner}: expected 0 to 3 (a1, h1, h8, a8)"));
                 }
                 let units: [i32; 4] =
-                    std::array::from_fn(|i| self.table().commanded_units(i).round() as i32);
+                    std::array::from_fn(|i| self.set_point(i).round() as i32);
                 self.robot.corners[corner] = Some(units);
                 self.robot.candidate = None;
                 Ok(format!("{} recorded at units {units:?}", CORNERS[corner]))
@@ -854,7 +893,8 @@ impl Workbench {
                 self.bench()?;
                 let l = self
                     .table()
-                    .calibration_bench()
+                    .extras_mut()
+                    .and_then(|x| x.calibration_bench())
                     .ok_or("this table has no ruler")?
                     .measure_lengths();
                 self.robot.lengths_mm = Some(l);
@@ -870,7 +910,8 @@ impl Workbench {
                 let measured = {
                     let mut bench = self
                         .table()
-                        .calibration_bench()
+                        .extras_mut()
+                        .and_then(|x| x.calibration_bench())
                         .ok_or("this table has no protractor")?;
                     robot_cal::measure_maps(bench.as_mut(), &plan)
                 };
@@ -921,7 +962,7 @@ impl Workbench {
     fn game(&mut self) -> Result<&mut Game, String> {
         match &mut self.stage {
             Stage::Game(g) => Ok(g),
-            Stage::Bench(_) => {
+            Stage::Bench(..) => {
                 Err("the board is cleared for robot calibration: start a new game first".into())
             }
         }
@@ -929,7 +970,7 @@ impl Workbench {
 
     fn bench(&self) -> Result<(), String> {
         match self.stage {
-            Stage::Bench(_) => Ok(()),
+            Stage::Bench(..) => Ok(()),
             Stage::Game(_) => Err(
                 "the arm is jogged with the board cleared: press \"Clear the board\" in the Robot tab first"
                     .into(),
@@ -957,23 +998,24 @@ impl Workbench {
         let mut pre = Vec::new();
         let mut fin = Vec::new();
         for &(servo, units) in targets {
-            let now = self.table().commanded_units(servo - 1).round() as i32;
+            let now = self.set_point(servo - 1).round() as i32;
             let lo = self.plan.min_units[servo - 1];
             if units < now && servo <= 4 {
                 pre.push(format!("{servo} to {}", (units - approach).max(lo)));
             }
             fin.push(format!("{servo} to {units}"));
         }
-        let mut d = self.table().driver();
-        for cmd in [pre, fin] {
-            if cmd.is_empty() {
-                continue;
+        self.with_port(|d| {
+            for cmd in [pre, fin] {
+                if cmd.is_empty() {
+                    continue;
+                }
+                d.send(&format!("move {}", cmd.join(", ")))
+                    .and_then(|_| d.wait_motion())
+                    .map_err(|e| format!("controller: {e}"))?;
             }
-            d.send(&format!("move {}", cmd.join(", ")))
-                .and_then(|_| d.wait_motion())
-                .map_err(|e| format!("controller: {e}"))?;
-        }
-        drop(d);
+            Ok::<(), String>(())
+        })?;
         self.table().settle();
         self.look();
         Ok(())
@@ -1013,7 +1055,7 @@ impl Workbench {
         self.table().capture(&mut frame)?;
         let layout = match &self.stage {
             Stage::Game(g) => g.position().board().clone(),
-            Stage::Bench(_) => Board::empty(),
+            Stage::Bench(..) => Board::empty(),
         };
         lock(&self.live).put("calibration-frame", frame.clone());
         self.vision = VisionSession {
@@ -1154,7 +1196,7 @@ impl Workbench {
     pub fn publish(&mut self) {
         let servos: Vec<ServoView> = (0..5)
             .map(|i| {
-                let units = self.table().commanded_units(i);
+                let units = self.set_point(i);
                 ServoView {
                     servo: i + 1,
                     units: units.round() as i32,
@@ -1164,7 +1206,7 @@ impl Workbench {
                 }
             })
             .collect();
-        let units: [f64; 4] = std::array::from_fn(|i| self.table().commanded_units(i));
+        let units: [f64; 4] = std::array::from_fn(|i| self.set_point(i));
         let grasp = self.robot_cal.grasp_point_of_units(units).map(|p| {
             let sq_mm = self.cfg.scene.board.square_mm;
             let (f, r) = ((p[0] / sq_mm).floor(), (p[1] / sq_mm).floor());
@@ -1209,7 +1251,7 @@ impl Workbench {
                     playing: self.playing,
                 })
             }
-            Stage::Bench(_) => None,
+            Stage::Bench(..) => None,
         };
         let reach = reach_map(
             &self.cfg.scene,
@@ -1227,7 +1269,7 @@ impl Workbench {
                 .collect(),
             stage: match self.stage {
                 Stage::Game(_) => "game",
-                Stage::Bench(_) => "bench",
+                Stage::Bench(..) => "bench",
             },
             game,
             arm: ArmView {
@@ -1299,7 +1341,8 @@ fn game_for(
     cfg.robot_color = color;
     cfg.human = human.parse()?;
     cfg.max_plies = MAX_PLIES;
-    let table = crate::game::twin_table(&cfg).map_err(|e| e.to_string())?;
+    let table = crate::rig::twin_table(&cfg).map_err(|e| e.to_string())?;
+    cfg.opponent_name = crate::rig::person_name(&cfg, &table);
     let mut game = Game::new(cfg, Box::new(table), vision.clone(), robot.clone(), 0.0)
         .map_err(|e| e.to_string())?;
     let live = live.clone();

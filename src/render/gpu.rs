@@ -62,6 +62,10 @@ fn quietly<T>(f: impl FnOnce() -> T) -> T {
     if super::verbose() {
         return f();
     }
+    // One thread at a time: fd 2 is the process's, and two threads saving
+    // and restoring it in turn would leave it pointing at /dev/null.
+    static STDERR: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _one = STDERR.lock().unwrap_or_else(|e| e.into_inner());
     // SAFETY: dup/open/dup2/close on the process's own descriptors; fd 2 is
     // restored before returning, and every descriptor opened here is closed.
     unsafe {

@@ -11,3 +11,4 @@ pub mod nominal;
 pub mod planner;
 pub mod robix;
 pub mod serial;
+pub mod telemetry;

@@ -34,6 +34,9 @@ pub enum HandJob {
     Hover { at_mm: [f64; 3], seconds: f64 },
     /// Go back to the rest position.
     Rest,
+    /// Stay where the hand is for a time, seconds (a person thinking, or
+    /// between the two touches of castling).
+    Wait { seconds: f64 },
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -255,6 +258,9 @@ impl SimHand {
                 self.go(start, at_mm);
                 self.legs.push_back(Leg::Pause(seconds));
             }
+            HandJob::Wait { seconds } => {
+                self.legs.push_back(Leg::Pause(seconds));
+            }
             HandJob::Rest => {
                 let rest = self.rest;
                 let above = [start[0], start[1], start[2].max(rest[2])];
@@ -275,7 +281,7 @@ impl SimHand {
         if self.legs.is_empty() {
             if let Some(job) = self.jobs.pop_front() {
                 self.plan(job, pieces, world, rng);
-                if self.jobs.is_empty() && !matches!(job, HandJob::Rest) {
+                if self.jobs.is_empty() && !matches!(job, HandJob::Rest | HandJob::Wait { .. }) {
                     self.jobs.push_back(HandJob::Rest);
                 }
             }

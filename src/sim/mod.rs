@@ -11,9 +11,11 @@ pub mod driver;
 pub mod frames;
 pub mod hand;
 pub mod instruments;
+pub mod person;
 pub mod reach;
 pub mod scripted;
 pub mod servo;
+pub mod table;
 pub mod world;
 
 pub use world::{Location, World};

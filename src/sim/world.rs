@@ -356,6 +356,13 @@ impl World {
         true
     }
 
+    /// The hand's jobs for a move (captured piece to the graveyard first,
+    /// castling king first), without queueing them; `None` when a piece the
+    /// move needs is not where it should be.
+    pub fn hand_jobs_for(&mut self, mv: &shakmaty::Move) -> Option<Vec<HandJob>> {
+        self.transfers_for(mv)
+    }
+
     fn transfers_for(&mut self, mv: &shakmaty::Move) -> Option<Vec<HandJob>> {
         use shakmaty::Move as M;
         let sqc = |w: &World, sq: Square| {

@@ -112,7 +112,7 @@ fn every_regression_game_replays_in_the_twin() {
                                 replay: Some((g.start.clone(), g.moves.clone(), g.result.clone())),
                                 ..marineblue::game::GameConfig::new(scene.clone(), out)
                             };
-                            let report = marineblue::game::play(&cfg).unwrap();
+                            let report = marineblue::rig::play_twin(&cfg).unwrap();
                             (
                                 i,
                                 report,
@@ -376,29 +376,57 @@ fn a_hand_reaching_in_during_a_robot_move_pauses_the_arm() {
 }
 
 /// A second table: the twin seen through a wrapper that counts what the loop
-/// asks of it — the loop plays on any `Table`.
+/// asks of it and offers none of the twin's extras (as a hardware table) —
+/// the loop plays on any `Table`.
 struct CountingTable {
-    inner: marineblue::game::table::TwinTable,
+    inner: marineblue::sim::table::TwinTable,
     captures: std::rc::Rc<std::cell::Cell<usize>>,
-    opponent_moves: std::rc::Rc<std::cell::Cell<usize>>,
+    turns: std::rc::Rc<std::cell::Cell<usize>>,
     /// The camera fails from the moment the arm's port is first used.
     blind_when_driven: bool,
     driven: bool,
-    /// The set-points when the camera first failed.
-    units_when_blinded: std::rc::Rc<std::cell::RefCell<Option<Vec<f64>>>>,
+    /// Whether the camera has failed, and the commands sent since.
+    blinded: bool,
+    sent_blind: std::rc::Rc<std::cell::Cell<usize>>,
 }
 
-impl marineblue::game::table::Table for CountingTable {
+/// The twin's port, counting commands sent once the camera has failed.
+struct CountingPort<'a> {
+    inner: Box<dyn marineblue::robot::driver::ServoDriver + 'a>,
+    blind: bool,
+    sent_blind: std::rc::Rc<std::cell::Cell<usize>>,
+}
+
+impl marineblue::robot::driver::ServoDriver for CountingPort<'_> {
+    fn send(&mut self, native: &str) -> Result<(), marineblue::robot::driver::DriverError> {
+        if self.blind {
+            self.sent_blind.set(self.sent_blind.get() + 1);
+        }
+        self.inner.send(native)
+    }
+    fn wait_motion(&mut self) -> Result<(), marineblue::robot::driver::DriverError> {
+        self.inner.wait_motion()
+    }
+    fn pause(&mut self, s: f64) -> Result<(), marineblue::robot::driver::DriverError> {
+        self.inner.pause(s)
+    }
+}
+
+use marineblue::game::seams::{Clock, ControllerPort, FrameSource, Opponent, Table};
+
+impl FrameSource for CountingTable {
     fn capture(&mut self, out: &mut image::RgbImage) -> Result<(), String> {
         self.captures.set(self.captures.get() + 1);
         if self.blind_when_driven && self.driven {
-            let mut at = self.units_when_blinded.borrow_mut();
-            if at.is_none() {
-                *at = Some((0..5).map(|i| self.inner.commanded_units(i)).collect());
-            }
+            self.blinded = true;
             return Err("camera unplugged".into());
         }
         self.inner.capture(out)
+    }
+}
+impl Clock for CountingTable {
+    fn now_s(&self) -> f64 {
+        self.inner.now_s()
     }
     fn wait(&mut self, s: f64) {
         self.inner.wait(s)
@@ -406,29 +434,45 @@ impl marineblue::game::table::Table for CountingTable {
     fn settle(&mut self) {
         self.inner.settle()
     }
-    fn now_s(&self) -> f64 {
-        self.inner.now_s()
-    }
-    fn driver(&mut self) -> Box<dyn marineblue::robot::driver::ServoDriver + '_> {
+}
+impl ControllerPort for CountingTable {
+    fn port(&mut self) -> Box<dyn marineblue::robot::driver::ServoDriver + '_> {
         self.driven = true;
-        self.inner.driver()
+        Box::new(CountingPort {
+            inner: self.inner.port(),
+            blind: self.blinded,
+            sent_blind: self.sent_blind.clone(),
+        })
     }
-    fn commanded_units(&self, servo: usize) -> f64 {
-        self.inner.commanded_units(servo)
+}
+impl Opponent for CountingTable {
+    fn your_turn(&mut self, robot_played: Option<&str>) {
+        self.turns.set(self.turns.get() + 1);
+        self.inner.your_turn(robot_played)
     }
-    fn opponent_plays(&mut self, mv: &shakmaty::Move) -> Result<(), String> {
-        self.opponent_moves.set(self.opponent_moves.get() + 1);
-        self.inner.opponent_plays(mv)
+    fn redo_your_move(&mut self, why: &str) {
+        self.inner.redo_your_move(why)
     }
-    fn inject(&mut self, p: &shakmaty::Chess, i: marineblue::game::table::Injection) -> bool {
-        self.inner.inject(p, i)
+    fn remind(&mut self, waited_s: f64) {
+        self.inner.remind(waited_s)
     }
-    fn placement_error_mm(&self, sq: shakmaty::Square) -> Option<f64> {
-        self.inner.placement_error_mm(sq)
+    fn promotion(&mut self, square: shakmaty::Square, timeout_s: f64) -> Option<shakmaty::Role> {
+        self.inner.promotion(square, timeout_s)
     }
-    fn truth(&self) -> Option<marineblue::game::table::Truth> {
-        None // as a hardware table: no ground truth
+    fn move_seen(&mut self, san: &str) {
+        self.inner.move_seen(san)
     }
+}
+/// No extras: as a hardware table, no ground truth.
+impl Table for CountingTable {}
+
+/// The twin's table for a default game with this scene and seed.
+fn twin(scene: &marineblue::scene::Scene, seed: u64) -> marineblue::sim::table::TwinTable {
+    let cfg = marineblue::game::GameConfig {
+        seed,
+        ..marineblue::game::GameConfig::new(scene.clone(), std::env::temp_dir())
+    };
+    marineblue::rig::twin_table(&cfg).expect("the twin's table")
 }
 
 #[test]
@@ -440,18 +484,17 @@ fn the_loop_plays_on_any_table() {
     let camera = marineblue::render::Camera::new(&scene, 1).expect("a camera");
     let vision = marineblue::rig::calibrate_vision(&scene, 1).unwrap();
     let robot = marineblue::rig::calibrate_robot(&scene, 1).unwrap();
+    drop(camera);
     let captures = std::rc::Rc::new(std::cell::Cell::new(0));
     let opponent_moves = std::rc::Rc::new(std::cell::Cell::new(0));
     let table = CountingTable {
-        inner: marineblue::game::table::TwinTable::new(
-            marineblue::sim::World::new(&scene, &shakmaty::Board::default(), 1),
-            camera,
-        ),
+        inner: twin(&scene, 1),
         captures: captures.clone(),
-        opponent_moves: opponent_moves.clone(),
+        turns: opponent_moves.clone(),
         blind_when_driven: false,
         driven: false,
-        units_when_blinded: Default::default(),
+        blinded: false,
+        sent_blind: Default::default(),
     };
     let cfg = marineblue::game::GameConfig {
         robot_engine: "builtin:depth=2".parse().unwrap(),
@@ -489,18 +532,17 @@ fn no_frame_means_no_motion() {
     let camera = marineblue::render::Camera::new(&scene, 1).expect("a camera");
     let vision = marineblue::rig::calibrate_vision(&scene, 1).unwrap();
     let robot = marineblue::rig::calibrate_robot(&scene, 1).unwrap();
+    drop(camera);
     let table = CountingTable {
-        inner: marineblue::game::table::TwinTable::new(
-            marineblue::sim::World::new(&scene, &shakmaty::Board::default(), 1),
-            camera,
-        ),
+        inner: twin(&scene, 1),
         captures: Default::default(),
-        opponent_moves: Default::default(),
+        turns: Default::default(),
         blind_when_driven: true,
         driven: false,
-        units_when_blinded: Default::default(),
+        blinded: false,
+        sent_blind: Default::default(),
     };
-    let blinded = table.units_when_blinded.clone();
+    let sent_blind = table.sent_blind.clone();
     let cfg = marineblue::game::GameConfig {
         max_plies: 4,
         ..marineblue::game::GameConfig::new(
@@ -519,10 +561,9 @@ fn no_frame_means_no_motion() {
         f.message.contains("no frame") && f.message.contains("the arm stops"),
         "{f:?}"
     );
-    let units: Vec<f64> = (0..5).map(|i| game.table().commanded_units(i)).collect();
     assert_eq!(
-        Some(units),
-        blinded.borrow().clone(),
+        sent_blind.get(),
+        0,
         "no command reached the arm once the camera failed"
     );
 }

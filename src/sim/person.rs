@@ -1,0 +1,311 @@
+//! The simulated person across the board. It lives on the twin's side of
+//! the seam: it looks at the board (the twin's ground truth stands in for
+//! its eyes), remembers the game, picks its own moves (an engine, random
+//! moves, or a PGN game's moves) and makes them with the twin's hand, on
+//! its own clock — thinking first, castling in two touches, sometimes
+//! resting a hand over the board or trying a move no rule allows. The game
+//! loop is told neither what nor when; it sees the person's moves only
+//! through the camera, and the person hears only what the loop says
+//! ("your turn", "redo your move", "which piece?").
+
+use rand::{Rng, SeedableRng};
+use shakmaty::{Chess, Color, Move, Position, Role, Square};
+
+use super::hand::HandJob;
+use super::{frames, World};
+use crate::engine::{builtin::Builtin, Engine, Limits};
+use crate::game::HumanSpec;
+
+/// How the simulated person behaves besides choosing moves.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PersonPlan {
+    /// Thinking time before each move, seconds (uniform in the range).
+    pub think_s: [f64; 2],
+    /// At this ply (1-based, of the whole game) the person thinks this long.
+    pub long_think: Option<(usize, f64)>,
+    /// At this ply the person first makes a move no rule allows, and puts it
+    /// right only when told "redo your move".
+    pub illegal_at: Option<usize>,
+    /// At this ply the hand stays over the board this long after moving.
+    pub linger: Option<(usize, f64)>,
+    /// Castling as two separate touches (king, then rook after a pause, s).
+    pub castling_pause_s: f64,
+}
+
+impl Default for PersonPlan {
+    fn default() -> Self {
+        PersonPlan {
+            think_s: [0.5, 1.5],
+            long_think: None,
+            illegal_at: None,
+            linger: None,
+            castling_pause_s: 1.0,
+        }
+    }
+}
+
+/// The person.
+pub struct SimPerson {
+    spec: HumanSpec,
+    engine: Option<Box<dyn Engine>>,
+    /// Plays once a PGN's moves stop fitting the game.
+    fallback: Option<Box<dyn Engine>>,
+    rng: rand_pcg::Pcg64,
+    pub color: Color,
+    start: Chess,
+    /// The game as the person remembers it.
+    moves: Vec<Move>,
+    pos: Chess,
+    pub plan: PersonPlan,
+    /// The move it means to make this turn.
+    intended: Option<Move>,
+    /// After an illegal attempt: the piece moved, where it came from, and
+    /// the move it will make once told to redo.
+    illegal: Option<(usize, [f64; 2], Move)>,
+    /// What the person heard and did, for tests and the GUI's log.
+    pub log: Vec<String>,
+}
+
+impl SimPerson {
+    /// A person playing `color` from `start` after `moves` (a resumed game).
+    ///
+    /// # Errors
+    /// Its engine cannot start.
+    pub fn new(
+        spec: HumanSpec,
+        color: Color,
+        start: Chess,
+        moves: &[Move],
+        plan: PersonPlan,
+        seed: u64,
+    ) -> Result<SimPerson, crate::engine::EngineError> {
+        let mut engine = match &spec {
+            HumanSpec::Engine(s) => Some(s.open()?),
+            _ => None,
+        };
+        if let Some(e) = engine.as_mut() {
+            e.new_game()?;
+        }
+        let mut pos = start.clone();
+        for m in moves {
+            pos.play_unchecked(*m);
+        }
+        Ok(SimPerson {
+            spec,
+            engine,
+            fallback: None,
+            rng: rand_pcg::Pcg64::seed_from_u64(seed ^ 0x0048_554d_414e),
+            color,
+            start,
+            moves: moves.to_vec(),
+            pos,
+            plan,
+            intended: None,
+            illegal: None,
+            log: Vec::new(),
+        })
+    }
+
+    /// Plies of the game the person knows of.
+    pub fn plies(&self) -> usize {
+        self.moves.len()
+    }
+
+    /// The position the person believes is on the board.
+    pub fn position(&self) -> &Chess {
+        &self.pos
+    }
+
+    /// The move it means to make this turn.
+    pub fn intended(&self) -> Option<Move> {
+        self.intended
+    }
+
+    /// The piece it promotes to this turn, if its move promotes.
+    pub fn promotion(&self) -> Option<Role> {
+        self.intended.and_then(|m| m.promotion())
+    }
+
+    /// Name for the records.
+    pub fn name(&self) -> String {
+        match (&self.engine, &self.spec) {
+            (Some(e), _) => e.name(),
+            (None, HumanSpec::Pgn(_)) => "human (from a PGN)".into(),
+            (None, _) => "random mover".into(),
+        }
+    }
+
+    /// "Your turn": the person looks at the board, works out the robot's
+    /// move from what changed, chooses its own and starts making it.
+    ///
+    /// # Errors
+    /// The board shows nothing a legal robot move explains, or the person
+    /// has no move (its engine failed): it does not move.
+    pub fn your_turn(&mut self, world: &mut World) -> Result<(), String> {
+        self.catch_up(world)?;
+        if self.pos.turn() != self.color {
+            return Err("it is not my move".into());
+        }
+        let ply = self.moves.len() + 1;
+        let mv = self.choose()?;
+        self.intended = Some(mv);
+        let think = match self.plan.long_think {
+            Some((p, s)) if p == ply => s,
+            _ => self.rng.random_range(self.plan.think_s[0]..=self.plan.think_s[1].max(self.plan.think_s[0])),
+        };
+        world.hand.push(HandJob::Wait { seconds: think });
+        if self.plan.illegal_at == Some(ply) {
+            if let Some((piece, home)) = illegal_attempt(&self.pos, world) {
+                self.log.push(format!("ply {ply}: tried a move no rule allows"));
+                self.illegal = Some((piece, home, mv));
+                return Ok(());
+            }
+        }
+        self.make(world, mv, ply)
+    }
+
+    /// "Redo your move": an illegal attempt is put back and the intended
+    /// move made; otherwise the person checks the board against its memory
+    /// and, if it shows its move, leaves it (the loop will see it).
+    pub fn redo(&mut self, world: &mut World) {
+        self.log.push("heard: redo your move".into());
+        if let Some((piece, home, mv)) = self.illegal.take() {
+            world.hand.push(HandJob::Transfer {
+                piece,
+                to_mm: home,
+                scatter: true,
+            });
+            world.hand.push(HandJob::Rest);
+            world.hand.push(HandJob::Wait { seconds: 0.5 });
+            let ply = self.moves.len() + 1;
+            if let Err(e) = self.make(world, mv, ply) {
+                self.log.push(format!("cannot redo: {e}"));
+            }
+        }
+    }
+
+    /// Starts making `mv` with the hand and remembers it as played.
+    fn make(&mut self, world: &mut World, mv: Move, ply: usize) -> Result<(), String> {
+        let jobs = world.hand_jobs_for(&mv).ok_or_else(|| {
+            format!(
+                "the pieces for {} are not where I expect them",
+                mv.to_uci(shakmaty::CastlingMode::Standard)
+            )
+        })?;
+        let castling = matches!(mv, Move::Castle { .. });
+        for (i, j) in jobs.into_iter().enumerate() {
+            if castling && i == 1 {
+                // The king first, then the rook: two separate touches.
+                world.hand.push(HandJob::Rest);
+                world.hand.push(HandJob::Wait {
+                    seconds: self.plan.castling_pause_s,
+                });
+            }
+            world.hand.push(j);
+        }
+        if let Some((p, seconds)) = self.plan.linger {
+            if p == ply {
+                let c = frames::square_center_mm(&world.scene, 4, 3);
+                world.hand.push(HandJob::Hover {
+                    at_mm: [c[0], c[1], 70.0],
+                    seconds,
+                });
+            }
+        }
+        self.pos.play_unchecked(mv);
+        self.moves.push(mv);
+        Ok(())
+    }
+
+    /// Books the robot's move: the legal move from the remembered position
+    /// that gives the board the person sees.
+    fn catch_up(&mut self, world: &World) -> Result<(), String> {
+        let seen = world.true_board();
+        if *self.pos.board() == seen {
+            return Ok(());
+        }
+        let found = self.pos.legal_moves().into_iter().find(|m| {
+            let mut p = self.pos.clone();
+            p.play_unchecked(*m);
+            *p.board() == seen
+        });
+        match found {
+            Some(m) => {
+                self.pos.play_unchecked(m);
+                self.moves.push(m);
+                Ok(())
+            }
+            None => Err(format!(
+                "the board ({seen}) shows no legal move from {} I remember",
+                shakmaty::fen::Fen::from_position(&self.pos, shakmaty::EnPassantMode::Legal)
+            )),
+        }
+    }
+
+    fn choose(&mut self) -> Result<Move, String> {
+        if let Some(e) = self.engine.as_mut() {
+            return e
+                .best_move(&self.start, &self.moves, &Limits::default())
+                .map(|r| r.mv)
+                .map_err(|e| e.to_string());
+        }
+        match &self.spec {
+            HumanSpec::Pgn(pgn) => {
+                if let Some(m) = pgn
+                    .get(self.moves.len())
+                    .filter(|m| self.pos.is_legal(**m))
+                {
+                    return Ok(*m);
+                }
+                if self.fallback.is_none() {
+                    self.log.push(
+                        "the PGN's move does not fit this game (or it ended): playing on with the built-in engine".into(),
+                    );
+                    self.fallback = Some(Box::new(Builtin::new(Limits {
+                        depth: Some(2),
+                        ..Limits::default()
+                    })));
+                }
+                let e = self.fallback.as_mut().ok_or("no fallback engine")?;
+                e.best_move(&self.start, &self.moves, &Limits::default())
+                    .map(|r| r.mv)
+                    .map_err(|e| e.to_string())
+            }
+            _ => {
+                let legal = self.pos.legal_moves();
+                if legal.is_empty() {
+                    return Err("no legal move".into());
+                }
+                Ok(legal[self.rng.random_range(0..legal.len())])
+            }
+        }
+    }
+}
+
+/// Starts an illegal move: one of the side to move's pieces to an empty
+/// square no legal move reaches. Returns the piece and its home (mm).
+fn illegal_attempt(pos: &Chess, world: &mut World) -> Option<(usize, [f64; 2])> {
+    let legal = pos.legal_moves();
+    let board = pos.board();
+    for from in board.by_color(pos.turn()) {
+        for to in Square::ALL {
+            if board.piece_at(to).is_some()
+                || legal.iter().any(|m| m.from() == Some(from) && m.to() == to)
+            {
+                continue;
+            }
+            let piece = world.piece_on(from)?;
+            let sq = |s: Square| {
+                frames::square_center_mm(&world.scene, u8::from(s.file()), u8::from(s.rank()))
+            };
+            let (home, dest) = (sq(from), sq(to));
+            world.hand.push(HandJob::Transfer {
+                piece,
+                to_mm: dest,
+                scatter: true,
+            });
+            return Some((piece, home));
+        }
+    }
+    None
+}
