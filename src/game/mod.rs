@@ -581,7 +581,10 @@ impl Game {
 
     /// Runs `f` with the controller port, every command it sends followed
     /// by the host's telemetry (the GUI jogs the arm between plies this way).
-    pub fn with_port<R>(&mut self, f: impl FnOnce(&mut dyn crate::robot::driver::ServoDriver) -> R) -> R {
+    pub fn with_port<R>(
+        &mut self,
+        f: impl FnOnce(&mut dyn crate::robot::driver::ServoDriver) -> R,
+    ) -> R {
         let lp = &mut self.lp;
         let mut port = lp.table.port();
         let mut tracked = Tracked {
@@ -940,11 +943,7 @@ impl Game {
             self.faults[k].recovered = true;
         }
         // Twin only, for the report: what the person meant to play.
-        let intended = self
-            .lp
-            .table
-            .extras()
-            .and_then(|x| x.opponent_intended());
+        let intended = self.lp.table.extras().and_then(|x| x.opponent_intended());
         if intended.is_some_and(|m| m != seen) {
             self.vision_mismatches += 1;
         }

@@ -27,18 +27,18 @@ use shakmaty::{Board, Color, Position, Square};
 
 use crate::engine::EngineSpec;
 use crate::game::seams::{ControllerPort, Table};
-use crate::robot::driver::ServoDriver;
-use crate::robot::telemetry::{SetPoints, Tracked};
-use crate::sim::table::TwinTable;
 use crate::game::{Game, GameConfig};
 use crate::render::Camera;
 use crate::rig;
 use crate::robot::calibration::{
     self as robot_cal, CalibrationPlan, RobotCalibration, ServoMap, CORNERS,
 };
+use crate::robot::driver::ServoDriver;
 use crate::robot::kinematics::IkResult;
 use crate::robot::nominal;
+use crate::robot::telemetry::{SetPoints, Tracked};
 use crate::scene::Scene;
+use crate::sim::table::TwinTable;
 use crate::sim::World;
 use crate::vision::calibration::{self as vision_cal, ClickSample, VisionCalibration};
 use crate::vision::classify::{Class, Classifier};
@@ -883,8 +883,7 @@ impl Workbench {
                 if corner >= 4 {
                     return Err(format!("corner {corner}: expected 0 to 3 (a1, h1, h8, a8)"));
                 }
-                let units: [i32; 4] =
-                    std::array::from_fn(|i| self.set_point(i).round() as i32);
+                let units: [i32; 4] = std::array::from_fn(|i| self.set_point(i).round() as i32);
                 self.robot.corners[corner] = Some(units);
                 self.robot.candidate = None;
                 Ok(format!("{} recorded at units {units:?}", CORNERS[corner]))

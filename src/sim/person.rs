@@ -151,12 +151,15 @@ impl SimPerson {
         self.intended = Some(mv);
         let think = match self.plan.long_think {
             Some((p, s)) if p == ply => s,
-            _ => self.rng.random_range(self.plan.think_s[0]..=self.plan.think_s[1].max(self.plan.think_s[0])),
+            _ => self.rng.random_range(
+                self.plan.think_s[0]..=self.plan.think_s[1].max(self.plan.think_s[0]),
+            ),
         };
         world.hand.push(HandJob::Wait { seconds: think });
         if self.plan.illegal_at == Some(ply) {
             if let Some((piece, home)) = illegal_attempt(&self.pos, world) {
-                self.log.push(format!("ply {ply}: tried a move no rule allows"));
+                self.log
+                    .push(format!("ply {ply}: tried a move no rule allows"));
                 self.illegal = Some((piece, home, mv));
                 return Ok(());
             }
@@ -251,10 +254,7 @@ impl SimPerson {
         }
         match &self.spec {
             HumanSpec::Pgn(pgn) => {
-                if let Some(m) = pgn
-                    .get(self.moves.len())
-                    .filter(|m| self.pos.is_legal(**m))
-                {
+                if let Some(m) = pgn.get(self.moves.len()).filter(|m| self.pos.is_legal(**m)) {
                     return Ok(*m);
                 }
                 if self.fallback.is_none() {

@@ -16,9 +16,7 @@ use super::hand::HandJob;
 use super::instruments::SimBench;
 use super::person::SimPerson;
 use super::World;
-use crate::game::seams::{
-    Clock, ControllerPort, FrameSource, Opponent, Table, Truth, TwinExtras,
-};
+use crate::game::seams::{Clock, ControllerPort, FrameSource, Opponent, Table, Truth, TwinExtras};
 use crate::render::Camera;
 use crate::robot::calibration::CalibrationBench;
 use crate::robot::driver::ServoDriver;
@@ -145,7 +143,8 @@ impl Opponent for TwinTable {
     }
     fn remind(&mut self, waited_s: f64) {
         if let Some(p) = self.person.as_mut() {
-            p.log.push(format!("heard a reminder after {waited_s:.0} s"));
+            p.log
+                .push(format!("heard a reminder after {waited_s:.0} s"));
         }
     }
     fn promotion(&mut self, _square: Square, _timeout_s: f64) -> Option<Role> {

@@ -723,3 +723,79 @@ fn records_keep_their_start_and_resume_honours_their_tags() {
     assert!(err.contains("the game is over (1-0)"), "{err}");
     let _ = std::fs::remove_dir_all(&base);
 }
+
+/// Plays `plies` of a game in the twin whose person plays `human` and
+/// behaves as `adjust` says; returns the report.
+fn play_with_person(
+    name: &str,
+    human: &str,
+    plies: usize,
+    adjust: impl FnOnce(&mut marineblue::sim::person::PersonPlan),
+) -> marineblue::game::Report {
+    let scene = default_scene();
+    let mut cfg = marineblue::game::GameConfig::new(
+        scene.clone(),
+        std::env::temp_dir().join(format!("marineblue-it-{}-{name}", std::process::id())),
+    );
+    cfg.human = human.parse().unwrap();
+    cfg.max_plies = plies;
+    let mut table = marineblue::rig::twin_table(&cfg).unwrap();
+    let person = table.person.as_mut().expect("a person");
+    adjust(&mut person.plan);
+    let vision = marineblue::rig::calibrate_vision(&scene, 1).unwrap();
+    let robot = marineblue::rig::calibrate_robot(&scene, 1).unwrap();
+    let mut game = marineblue::game::Game::new(cfg, Box::new(table), vision, robot, 0.0).unwrap();
+    while let Ok(Some(_)) = game.step() {}
+    game.finish().unwrap()
+}
+
+/// A person who thinks 20 s, and one who thinks 70 s (past the loop's
+/// patience: reminded), are waited for; nothing is misread meanwhile.
+#[test]
+fn a_long_think_is_waited_for() {
+    if !graphics_adapter() {
+        return;
+    }
+    for think in [20.0, 70.0] {
+        let r = play_with_person("think", "engine:builtin:depth=2", 4, |p| {
+            p.long_think = Some((3, think))
+        });
+        assert_eq!(r.plies, 4, "think {think}: {:?}", r.faults);
+        assert_eq!(r.unrecovered_faults, 0, "{:?}", r.faults);
+        assert_eq!(r.vision_mismatches, 0);
+        assert!(
+            r.moves[2].sim_seconds >= think,
+            "ply 3 took {} s",
+            r.moves[2].sim_seconds
+        );
+    }
+}
+
+/// Castling in two touches: the king, a pause, the rook. A short pause is
+/// waited out silently; one longer than the loop's patience for an illegal
+/// board gets "redo your move" — and the person finishing the castling is
+/// then accepted as the move (a legal successor).
+#[test]
+fn castling_in_two_touches_is_read_as_castling() {
+    if !graphics_adapter() {
+        return;
+    }
+    let pgn = std::env::temp_dir().join(format!("marineblue-it-{}-castle.pgn", std::process::id()));
+    std::fs::write(&pgn, "1. e4 e5 2. Nf3 Nc6 3. Bc4 Bc5 4. O-O *\n").unwrap();
+    let spec = format!("pgn:{}", pgn.display());
+    for (pause, redo) in [(1.5, false), (6.0, true)] {
+        let r = play_with_person("castle", &spec, 7, |p| p.castling_pause_s = pause);
+        assert_eq!(r.plies, 7, "pause {pause}: {:?}", r.faults);
+        assert_eq!(
+            r.moves[6].detected_uci.as_deref(),
+            Some("e1g1"),
+            "pause {pause}"
+        );
+        assert_eq!(r.unrecovered_faults, 0, "{:?}", r.faults);
+        let redone = r
+            .faults
+            .iter()
+            .any(|f| f.kind == "redo-your-move" && f.recovered);
+        assert_eq!(redone, redo, "pause {pause}: {:?}", r.faults);
+    }
+}
