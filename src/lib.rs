@@ -18,6 +18,7 @@ pub mod engine;
 pub mod files;
 pub mod game;
 pub mod gui;
+pub mod hw;
 pub mod pgn;
 pub mod render;
 pub mod rig;

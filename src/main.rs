@@ -24,7 +24,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Play a game in the twin: the simulated human against the robot.
+    /// Play a game: in the twin (the simulated person against the robot),
+    /// or on a real table (--camera, --port, --opponent person).
     Play {
         /// The scene (default scenes/marineblue.toml; with --resume, the game's Scene tag).
         #[arg(long)]
@@ -37,9 +38,24 @@ enum Command {
         robot_color: Option<String>,
         #[arg(long, default_value = "builtin")]
         robot_engine: String,
-        /// engine:SPEC or random.
-        #[arg(long, default_value = "engine:builtin:depth=2")]
-        human: String,
+        /// The simulated person: engine:SPEC, random or pgn:FILE[#N] (same as --opponent sim:SPEC).
+        #[arg(long, conflicts_with = "opponent")]
+        human: Option<String>,
+        /// sim:HUMAN_SPEC (the twin's person; default sim:engine:builtin:depth=2) or person (at the terminal).
+        #[arg(long)]
+        opponent: Option<String>,
+        /// twin (default), file:PATH, dir:PATH or http://HOST:PORT/PATH.
+        #[arg(long, default_value = "twin")]
+        camera: String,
+        /// twin (default), serial:PATH[:PROTOCOL][:BAUD], record:FILE or print.
+        #[arg(long, default_value = "twin")]
+        port: String,
+        /// A vision calibration (needed off the twin; in the twin, instead of calibrating there).
+        #[arg(long)]
+        vision: Option<PathBuf>,
+        /// A robot calibration (needed off the twin; in the twin, instead of calibrating there).
+        #[arg(long)]
+        robot: Option<PathBuf>,
         #[arg(long, default_value_t = 200)]
         max_plies: usize,
         #[arg(long, default_value = "out")]
@@ -251,6 +267,10 @@ enum CalibrateWhat {
         scene: PathBuf,
         #[arg(long)]
         seed: Option<u64>,
+        /// twin (default) or a real camera: file:PATH, dir:PATH, http://HOST:PORT/PATH
+        /// (a frame of the start position; the scene gives the board's drawing).
+        #[arg(long, default_value = "twin")]
+        camera: String,
         #[arg(long, default_value = "out/vision.toml")]
         out: PathBuf,
     },
@@ -338,6 +358,11 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             robot_color,
             robot_engine,
             human,
+            opponent,
+            camera,
+            port,
+            vision,
+            robot,
             max_plies,
             out,
             frames,
@@ -370,6 +395,23 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             let scene_path = scene.display().to_string();
             let scene = load_scene_for_a_game(&scene)?;
             let robot_color = parse_color("--robot-color", &robot_color)?;
+            let camera: marineblue::hw::camera::CameraSpec =
+                camera.parse().map_err(anyhow::Error::msg)?;
+            let port: marineblue::hw::port::PortSpec =
+                port.parse().map_err(|e| anyhow::anyhow!("--port {e}"))?;
+            let opponent = match (opponent, human) {
+                (Some(o), _) => o,
+                (None, Some(h)) => format!("sim:{h}"),
+                (None, None) => "sim:engine:builtin:depth=2".into(),
+            };
+            let (human, person) = match opponent.strip_prefix("sim:") {
+                Some(h) => (h.to_string(), false),
+                None if opponent == "person" => ("random".to_string(), true),
+                None if opponent == "gui" => anyhow::bail!(
+                    "--opponent gui: a person playing through the page is `marineblue gui`"
+                ),
+                None => anyhow::bail!("--opponent {opponent:?}: expected sim:HUMAN_SPEC or person"),
+            };
             let cfg = marineblue::game::GameConfig {
                 seed: seed.unwrap_or(scene.seed),
                 scene,
@@ -389,7 +431,32 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 linger,
                 intrude,
             };
-            let report = marineblue::rig::play_twin(&cfg)?;
+            let twin = camera == marineblue::hw::camera::CameraSpec::Twin
+                && port == marineblue::hw::port::PortSpec::Twin
+                && !person;
+            let report = if twin {
+                match (vision, robot) {
+                    (None, None) => marineblue::rig::play_twin(&cfg)?,
+                    (v, r) => {
+                        let vision = match v {
+                            Some(p) => {
+                                marineblue::vision::calibration::VisionCalibration::load(&p)?
+                            }
+                            None => marineblue::rig::calibrate_vision(&cfg.scene, cfg.seed)?,
+                        };
+                        let robot = match r {
+                            Some(p) => marineblue::robot::calibration::RobotCalibration::load(&p)?,
+                            None => marineblue::rig::calibrate_robot(&cfg.scene, cfg.seed)?,
+                        };
+                        let table = marineblue::rig::twin_table(&cfg)?;
+                        let mut cfg = cfg.clone();
+                        cfg.opponent_name = marineblue::rig::person_name(&cfg, &table);
+                        marineblue::game::play_on(&cfg, Box::new(table), vision, robot, 0.0)?
+                    }
+                }
+            } else {
+                real_table_game(cfg, &camera, &port, person, vision, robot)?
+            };
             print_report(&report, &out, json)?;
             Ok(if report.unrecovered_faults == 0 {
                 ExitCode::SUCCESS
@@ -478,10 +545,35 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Calibrate {
-            what: CalibrateWhat::Vision { scene, seed, out },
+            what:
+                CalibrateWhat::Vision {
+                    scene,
+                    seed,
+                    camera,
+                    out,
+                },
         } => {
             let scene = load_scene(&scene)?;
-            let cal = marineblue::rig::calibrate_vision(&scene, seed.unwrap_or(scene.seed))?;
+            let camera: marineblue::hw::camera::CameraSpec =
+                camera.parse().map_err(anyhow::Error::msg)?;
+            let cal = match camera {
+                marineblue::hw::camera::CameraSpec::Twin => {
+                    marineblue::rig::calibrate_vision(&scene, seed.unwrap_or(scene.seed))?
+                }
+                real => {
+                    let mut source = real.open(None).map_err(anyhow::Error::msg)?;
+                    let mut frame = image::RgbImage::new(1, 1);
+                    source.capture(&mut frame).map_err(anyhow::Error::msg)?;
+                    marineblue::vision::calibration::calibrate(
+                        &frame,
+                        &shakmaty::Board::default(),
+                        marineblue::rig::vision_settings(&scene),
+                    )
+                    .context(
+                        "the frame must show the start position, the whole board and its frame",
+                    )?
+                }
+            };
             create_parent(&out)?;
             cal.save(&out)
                 .with_context(|| format!("cannot write {}", out.display()))?;
@@ -949,12 +1041,15 @@ fn robix_command(
             );
             r
         }
-        other if other.starts_with("serial:") => {
-            anyhow::bail!(
-                "--driver {other}: the serial controller port is not built yet (use sim or print)"
-            )
+        other => {
+            let spec: marineblue::hw::port::PortSpec = other
+                .parse()
+                .map_err(|e| anyhow::anyhow!("--driver {e} (or sim)"))?;
+            let mut port = spec
+                .open()
+                .map_err(|e| anyhow::anyhow!("--driver {other}: {e}"))?;
+            interp.run(&text, port.as_mut())
         }
-        other => anyhow::bail!("--driver {other:?}: expected sim, print or serial:PORT"),
     };
     match result {
         Ok(()) => Ok(ExitCode::SUCCESS),
@@ -979,6 +1074,47 @@ fn robix_command(
             Ok(ExitCode::from(1))
         }
     }
+}
+
+/// A game on a real table: the camera and port given, the person at the
+/// terminal, the wall clock, saved calibrations. Nothing of the twin.
+fn real_table_game(
+    mut cfg: marineblue::game::GameConfig,
+    camera: &marineblue::hw::camera::CameraSpec,
+    port: &marineblue::hw::port::PortSpec,
+    person: bool,
+    vision: Option<PathBuf>,
+    robot: Option<PathBuf>,
+) -> anyhow::Result<marineblue::game::Report> {
+    use marineblue::hw::{camera::CameraSpec, port::PortSpec};
+    if *camera == CameraSpec::Twin || *port == PortSpec::Twin || !person {
+        anyhow::bail!(
+            "a game off the twin needs a real camera (--camera file:|dir:|http://…), a real port (--port serial:…|record:FILE|print) and --opponent person; the twin's person cannot sit at a real board"
+        );
+    }
+    let (Some(vision), Some(robot)) = (vision, robot) else {
+        anyhow::bail!(
+            "a game off the twin needs --vision FILE and --robot FILE (from `calibrate vision --camera …` and `calibrate robot`)"
+        );
+    };
+    let vision = marineblue::vision::calibration::VisionCalibration::load(&vision)?;
+    let robot = marineblue::robot::calibration::RobotCalibration::load(&robot)?;
+    let table = marineblue::hw::HardwareTable {
+        camera: camera
+            .open(Some(vision.resolution))
+            .map_err(anyhow::Error::msg)?,
+        port: port.open().map_err(anyhow::Error::msg)?,
+        opponent: Box::new(marineblue::hw::person::TerminalPerson::new()),
+        clock: Box::new(marineblue::hw::WallClock::default()),
+    };
+    cfg.opponent_name = "person".into();
+    Ok(marineblue::game::play_on(
+        &cfg,
+        Box::new(table),
+        vision,
+        robot,
+        0.0,
+    )?)
 }
 
 /// What `--resume DIR` continues: the game in DIR/game.pgn, on the scene,

@@ -383,7 +383,7 @@ pub struct ReadingView {
 enum Stage {
     Game(Box<Game>),
     /// The board cleared for robot calibration.
-    Bench(Box<TwinTable>, SetPoints),
+    Bench(Box<TwinTable>, Box<SetPoints>),
 }
 
 #[derive(Default)]
@@ -829,7 +829,7 @@ impl Workbench {
                 );
                 self.stage = Stage::Bench(
                     Box::new(table),
-                    SetPoints::new(here, crate::robot::robix::Dialect::Lpt),
+                    Box::new(SetPoints::new(here, crate::robot::robix::Dialect::Lpt)),
                 );
                 self.playing = false;
                 self.look();

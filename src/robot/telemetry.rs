@@ -98,9 +98,9 @@ impl SetPoints {
                     }
                 }
                 // Servos this command does not name have arrived.
-                for c in 0..SERVOS {
-                    if !moved[c] {
-                        self.from[c] = self.to[c];
+                for ((from, to), moved) in self.from.iter_mut().zip(&self.to).zip(moved) {
+                    if !moved {
+                        *from = *to;
                     }
                 }
             }

@@ -5,6 +5,7 @@ mod engine;
 mod fuzz;
 mod game;
 mod gui;
+mod hardware;
 mod render;
 mod robix;
 mod robot;

@@ -1,0 +1,306 @@
+//! Camera sources for a real table (`--camera SPEC`):
+//!
+//! - `file:PATH` — the image file, re-read for every frame (a webcam tool
+//!   that keeps overwriting one snapshot, or a single test frame);
+//! - `dir:PATH` — the image files of a folder in name order, one per frame
+//!   (recorded frames); the last one repeats once they run out;
+//! - `http://HOST:PORT/PATH` — one GET per frame, PNG or JPEG, as phone
+//!   webcam apps and mjpg-streamer (`?action=snapshot`) serve them.
+//!
+//! Every frame must have the calibration's resolution; every read is
+//! bounded (size, time) and a failure names the source.
+
+use std::io::{Read, Write};
+use std::net::TcpStream;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use image::RgbImage;
+
+use crate::game::seams::FrameSource;
+
+/// The largest image accepted, bytes (a 640×480 PNG is under 1 MB).
+pub const MAX_IMAGE_BYTES: usize = 32 * 1024 * 1024;
+/// How long an HTTP snapshot may take, in all.
+pub const HTTP_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// Which camera: parsed from `--camera`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum CameraSpec {
+    Twin,
+    File(PathBuf),
+    Dir(PathBuf),
+    Http {
+        host: String,
+        port: u16,
+        path: String,
+    },
+}
+
+impl std::str::FromStr for CameraSpec {
+    type Err = String;
+    fn from_str(s: &str) -> Result<CameraSpec, String> {
+        if s == "twin" {
+            return Ok(CameraSpec::Twin);
+        }
+        if let Some(p) = s.strip_prefix("file:") {
+            return Ok(CameraSpec::File(p.into()));
+        }
+        if let Some(p) = s.strip_prefix("dir:") {
+            return Ok(CameraSpec::Dir(p.into()));
+        }
+        if let Some(rest) = s.strip_prefix("http://") {
+            let (authority, path) = match rest.find('/') {
+                Some(i) => (&rest[..i], &rest[i..]),
+                None => (rest, "/"),
+            };
+            let (host, port) = match authority.rsplit_once(':') {
+                Some((h, p)) => (
+                    h,
+                    p.parse::<u16>()
+                        .map_err(|_| format!("--camera {s:?}: port {p:?} is not a number"))?,
+                ),
+                None => (authority, 80),
+            };
+            if host.is_empty() || path.chars().any(char::is_control) {
+                return Err(format!("--camera {s:?}: expected http://HOST:PORT/PATH"));
+            }
+            return Ok(CameraSpec::Http {
+                host: host.to_string(),
+                port,
+                path: path.to_string(),
+            });
+        }
+        if s.starts_with("v4l2:") || s.starts_with("https://") {
+            return Err(format!(
+                "--camera {s:?}: not supported in this build; serve the webcam as HTTP snapshots (mjpg-streamer, a phone webcam app) and use http://HOST:PORT/PATH"
+            ));
+        }
+        Err(format!(
+            "--camera {s:?}: expected twin, file:PATH, dir:PATH or http://HOST:PORT/PATH"
+        ))
+    }
+}
+
+impl CameraSpec {
+    /// Opens a real camera source (`twin` is the twin's own camera, built elsewhere).
+    ///
+    /// # Errors
+    /// A folder with no images, or `twin`.
+    /// Frames must be `resolution` (the calibration's) when given.
+    pub fn open(&self, resolution: Option<[u32; 2]>) -> Result<Box<dyn FrameSource>, String> {
+        Ok(match self {
+            CameraSpec::Twin => return Err("the twin's camera is built with the twin".into()),
+            CameraSpec::File(p) => Box::new(FileCamera {
+                path: p.clone(),
+                resolution,
+            }),
+            CameraSpec::Dir(d) => Box::new(DirCamera::open(d, resolution)?),
+            CameraSpec::Http { host, port, path } => Box::new(HttpCamera {
+                host: host.clone(),
+                port: *port,
+                path: path.clone(),
+                resolution,
+            }),
+        })
+    }
+}
+
+/// Decodes a PNG or JPEG of the expected size.
+fn decode(bytes: &[u8], resolution: Option<[u32; 2]>, source: &str) -> Result<RgbImage, String> {
+    let img = image::load_from_memory(bytes)
+        .map_err(|e| format!("{source}: not a PNG or JPEG image: {e}"))?
+        .to_rgb8();
+    let Some(resolution) = resolution else {
+        return Ok(img);
+    };
+    if [img.width(), img.height()] != resolution {
+        return Err(format!(
+            "{source}: a {}×{} frame, but the calibration is for {}×{}",
+            img.width(),
+            img.height(),
+            resolution[0],
+            resolution[1]
+        ));
+    }
+    Ok(img)
+}
+
+fn read_file(path: &Path) -> Result<Vec<u8>, String> {
+    let f = std::fs::File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut bytes = Vec::new();
+    f.take(MAX_IMAGE_BYTES as u64 + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    if bytes.len() > MAX_IMAGE_BYTES {
+        return Err(format!(
+            "{}: larger than {MAX_IMAGE_BYTES} bytes",
+            path.display()
+        ));
+    }
+    Ok(bytes)
+}
+
+/// `file:PATH`.
+pub struct FileCamera {
+    pub path: PathBuf,
+    pub resolution: Option<[u32; 2]>,
+}
+
+impl FrameSource for FileCamera {
+    fn capture(&mut self, out: &mut RgbImage) -> Result<(), String> {
+        let bytes = read_file(&self.path)?;
+        *out = decode(&bytes, self.resolution, &self.path.display().to_string())?;
+        Ok(())
+    }
+}
+
+/// `dir:PATH`.
+pub struct DirCamera {
+    files: Vec<PathBuf>,
+    next: usize,
+    resolution: Option<[u32; 2]>,
+}
+
+impl DirCamera {
+    /// The folder's PNG and JPEG files, in name order.
+    ///
+    /// # Errors
+    /// An unreadable folder, or one with no images.
+    pub fn open(dir: &Path, resolution: Option<[u32; 2]>) -> Result<DirCamera, String> {
+        let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+            .map_err(|e| format!("--camera dir:{}: {e}", dir.display()))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| {
+                p.extension().and_then(|e| e.to_str()).is_some_and(|e| {
+                    matches!(e.to_ascii_lowercase().as_str(), "png" | "jpg" | "jpeg")
+                })
+            })
+            .collect();
+        files.sort();
+        if files.is_empty() {
+            return Err(format!(
+                "--camera dir:{}: no .png or .jpg files there",
+                dir.display()
+            ));
+        }
+        Ok(DirCamera {
+            files,
+            next: 0,
+            resolution,
+        })
+    }
+}
+
+impl FrameSource for DirCamera {
+    fn capture(&mut self, out: &mut RgbImage) -> Result<(), String> {
+        let i = self.next.min(self.files.len() - 1);
+        self.next += 1;
+        let p = &self.files[i];
+        *out = decode(&read_file(p)?, self.resolution, &p.display().to_string())?;
+        Ok(())
+    }
+}
+
+/// `http://HOST:PORT/PATH`: one GET per frame.
+pub struct HttpCamera {
+    pub host: String,
+    pub port: u16,
+    pub path: String,
+    pub resolution: Option<[u32; 2]>,
+}
+
+impl HttpCamera {
+    fn url(&self) -> String {
+        format!("http://{}:{}{}", self.host, self.port, self.path)
+    }
+
+    fn get(&self) -> Result<Vec<u8>, String> {
+        use std::net::ToSocketAddrs;
+        let url = self.url();
+        let deadline = std::time::Instant::now() + HTTP_TIMEOUT;
+        let addr = (self.host.as_str(), self.port)
+            .to_socket_addrs()
+            .map_err(|e| format!("{url}: {e}"))?
+            .next()
+            .ok_or_else(|| format!("{url}: no address"))?;
+        let mut s = TcpStream::connect_timeout(&addr, HTTP_TIMEOUT)
+            .map_err(|e| format!("{url}: cannot connect: {e}"))?;
+        write!(
+            s,
+            "GET {} HTTP/1.0\r\nHost: {}:{}\r\nAccept: image/png, image/jpeg\r\nConnection: close\r\n\r\n",
+            self.path, self.host, self.port
+        )
+        .map_err(|e| format!("{url}: {e}"))?;
+        let mut bytes = Vec::new();
+        let mut chunk = [0u8; 16 * 1024];
+        loop {
+            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            if left.is_zero() {
+                return Err(format!(
+                    "{url}: no whole answer within {} s",
+                    HTTP_TIMEOUT.as_secs()
+                ));
+            }
+            s.set_read_timeout(Some(left))
+                .map_err(|e| format!("{url}: {e}"))?;
+            match s.read(&mut chunk) {
+                Ok(0) => break,
+                Ok(n) => bytes.extend_from_slice(&chunk[..n]),
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                    ) => {}
+                Err(e) => return Err(format!("{url}: {e}")),
+            }
+            if bytes.len() > MAX_IMAGE_BYTES + 64 * 1024 {
+                return Err(format!("{url}: answer larger than {MAX_IMAGE_BYTES} bytes"));
+            }
+        }
+        let end = bytes
+            .windows(4)
+            .position(|w| w == b"\r\n\r\n")
+            .ok_or_else(|| format!("{url}: not an HTTP answer"))?;
+        let head = String::from_utf8_lossy(&bytes[..end]).to_string();
+        let status = head.split_whitespace().nth(1).unwrap_or("");
+        if status != "200" {
+            let first = head.lines().next().unwrap_or("").to_string();
+            return Err(format!("{url}: {first}"));
+        }
+        Ok(bytes[end + 4..].to_vec())
+    }
+}
+
+impl FrameSource for HttpCamera {
+    fn capture(&mut self, out: &mut RgbImage) -> Result<(), String> {
+        let body = self.get()?;
+        *out = decode(&body, self.resolution, &self.url())?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn specs_parse_or_say_why_not() {
+        assert_eq!("twin".parse::<CameraSpec>(), Ok(CameraSpec::Twin));
+        assert_eq!(
+            "http://127.0.0.1:8080/?action=snapshot".parse::<CameraSpec>(),
+            Ok(CameraSpec::Http {
+                host: "127.0.0.1".into(),
+                port: 8080,
+                path: "/?action=snapshot".into()
+            })
+        );
+        assert_eq!(
+            "dir:frames".parse::<CameraSpec>(),
+            Ok(CameraSpec::Dir("frames".into()))
+        );
+        for bad in ["cam0", "http://:80/", "http://h:x/", "v4l2:/dev/video0"] {
+            assert!(bad.parse::<CameraSpec>().is_err(), "{bad}");
+        }
+    }
+}

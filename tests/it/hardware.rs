@@ -1,0 +1,186 @@
+//! The hardware path: a game on a table assembled from a `dir:` camera of
+//! recorded frames, a `record:` port and the person at the terminal (no
+//! terminal: a scripted, silent one), in a `marineblue play` process that
+//! builds no twin at all; and the CLI's errors for real ports.
+
+use std::process::{Command, Stdio};
+
+use marineblue::engine::{builtin::Builtin, Engine, Limits};
+use shakmaty::{fen::Fen, uci::UciMove, CastlingMode, Chess, EnPassantMode, Position};
+
+use crate::support::*;
+
+fn marineblue(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_marineblue"))
+        .args(args)
+        .current_dir(repo_path(""))
+        .stdin(Stdio::null())
+        .output()
+        .expect("binary runs")
+}
+
+#[test]
+fn a_game_on_recorded_frames_and_a_recording_port_with_no_twin() {
+    if !graphics_adapter() {
+        return;
+    }
+    let dir = std::env::temp_dir().join(format!("marineblue-it-{}-hw", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let frames = dir.join("frames");
+    std::fs::create_dir_all(&frames).unwrap();
+    // The game: the person plays e4 and then a quiet developing move; the
+    // robot's replies are what the default robot engine answers.
+    let mut pos = Chess::default();
+    let mut moves = Vec::new();
+    let mut robot = Builtin::new(Limits::default());
+    let mut positions = Vec::new();
+    for human in [["e2e4"].as_slice(), ["d2d4", "g1f3", "b1c3"].as_slice()] {
+        let m = human
+            .iter()
+            .filter_map(|u| UciMove::from_ascii(u.as_bytes()).ok()?.to_move(&pos).ok())
+            .next()
+            .expect("a legal human move");
+        pos.play_unchecked(m);
+        moves.push(m);
+        positions.push(pos.clone());
+        let r = robot
+            .best_move(&Chess::default(), &moves, &Limits::default())
+            .unwrap()
+            .mv;
+        pos.play_unchecked(r);
+        moves.push(r);
+        positions.push(pos.clone());
+    }
+    // The frames the loop will take, in order: the person's move (twice, a
+    // stable reading), the safety look before the arm moves, the robot's
+    // move (the verification's two readings, and spares the next turn
+    // reads as "no change yet").
+    let fen = |p: &Chess| Fen::from_position(p, EnPassantMode::Legal).to_string();
+    let sequence = [0, 0, 0, 1, 1, 1, 1, 2, 2, 2, 3, 3, 3, 3];
+    let rendered: Vec<std::path::PathBuf> = (0..4)
+        .map(|k| {
+            let p = dir.join(format!("position-{k}.png"));
+            let r = marineblue(&[
+                "render",
+                "--fen",
+                &fen(&positions[k]),
+                "--seed",
+                &(k + 2).to_string(),
+                "--out",
+                p.to_str().unwrap(),
+            ]);
+            assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+            p
+        })
+        .collect();
+    for (i, k) in sequence.iter().enumerate() {
+        std::fs::copy(&rendered[*k], frames.join(format!("{i:03}.png"))).unwrap();
+    }
+    // Calibrations as a user makes them: vision from a frame of the start
+    // position through the camera source, the robot's by its procedure.
+    let start = dir.join("start.png");
+    let r = marineblue(&["render", "--out", start.to_str().unwrap()]);
+    assert!(r.status.success());
+    let (vision, robot_cal) = (dir.join("vision.toml"), dir.join("robot.toml"));
+    let r = marineblue(&[
+        "calibrate",
+        "vision",
+        "--camera",
+        &format!("file:{}", start.display()),
+        "--out",
+        vision.to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let r = marineblue(&["calibrate", "robot", "--out", robot_cal.to_str().unwrap()]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+
+    let record = dir.join("commands.txt");
+    let out = dir.join("out");
+    let r = marineblue(&[
+        "play",
+        "--camera",
+        &format!("dir:{}", frames.display()),
+        "--port",
+        &format!("record:{}", record.display()),
+        "--opponent",
+        "person",
+        "--vision",
+        vision.to_str().unwrap(),
+        "--robot",
+        robot_cal.to_str().unwrap(),
+        "--max-plies",
+        "4",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(r.status.success(), "{err}");
+    let report: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+    let played: Vec<String> = moves
+        .iter()
+        .map(|m| m.to_uci(CastlingMode::Standard).to_string())
+        .collect();
+    let seen: Vec<String> = report["moves"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| {
+            m["detected_uci"]
+                .as_str()
+                .unwrap_or(m["uci"].as_str().unwrap())
+                .to_string()
+        })
+        .collect();
+    assert_eq!(seen, played, "{report}");
+    assert_eq!(report["unrecovered_faults"], 0, "{report}");
+    assert_eq!(report["true_final_board"], "", "no twin, no ground truth");
+    assert!(
+        err.contains("[to the person] Your move.") && err.contains("I played"),
+        "{err}"
+    );
+    let commands = std::fs::read_to_string(&record).unwrap();
+    assert!(
+        commands.lines().filter(|l| l.starts_with("move ")).count() > 10,
+        "{commands}"
+    );
+}
+
+#[test]
+fn real_ports_and_cameras_fail_naming_what_is_missing() {
+    let r = marineblue(&[
+        "robix",
+        "tests/data/robix/capture.rbx",
+        "--driver",
+        "serial:/nonexistent",
+    ]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success());
+    assert!(
+        err.contains("/nonexistent") && err.contains("cannot open"),
+        "{err}"
+    );
+    let r = marineblue(&[
+        "play",
+        "--camera",
+        "dir:/nonexistent",
+        "--port",
+        "print",
+        "--opponent",
+        "person",
+        "--vision",
+        "x",
+        "--robot",
+        "y",
+    ]);
+    assert!(!r.status.success());
+    let r = marineblue(&["play", "--camera", "v4l2:/dev/video0"]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        err.contains("http://"),
+        "advises the HTTP snapshot route: {err}"
+    );
+    let r = marineblue(&["play", "--port", "serial:/dev/x:ssc32"]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(err.contains("ssc32") && err.contains("not built"), "{err}");
+}
