@@ -73,16 +73,29 @@ fn a_short_game_plays_with_camera_feedback_and_writes_its_records() {
     assert_eq!(games[0].tag("Seed"), Some("3"));
 }
 
-/// Replays every game of the regression PGN through the real pipeline (the
-/// human side by the hand and vision, the robot side by the arm), two at a
-/// time on the two cores.
+/// Replays every game of a PGN through the real pipeline (the human side by
+/// the simulated person's hand, seen by vision only; the robot side by the
+/// arm), two at a time on the two cores.
 ///
 /// Asserted per game: every move played, the final position equal to the
 /// PGN's, the pieces truly standing where the game says, no vision mismatch,
 /// no unrecovered fault, no piece knocked over, every placement within 3 mm.
 #[test]
 fn every_regression_game_replays_in_the_twin() {
-    let text = std::fs::read_to_string(repo_path("tests/data/regression.pgn")).unwrap();
+    replay_every_game("tests/data/regression.pgn");
+}
+
+/// Four lichess games the project was never tuned on (CC0; a promotion,
+/// castling, captures, mate): the same checks.
+#[test]
+fn unseen_lichess_games_replay_in_the_twin() {
+    replay_every_game("tests/data/unseen.pgn");
+}
+
+/// The person plays the PGN's moves for its side (the loop is never told
+/// them: it sees them on the board), the robot plays the other side's.
+fn replay_every_game(file: &str) {
+    let text = std::fs::read_to_string(repo_path(file)).unwrap();
     let games = marineblue::pgn::parse(&text).unwrap();
     let scene = default_scene();
     if !graphics_adapter() {
