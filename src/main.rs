@@ -258,6 +258,14 @@ enum CalibrateWhat {
         scene: PathBuf,
         #[arg(long)]
         seed: Option<u64>,
+        /// twin (default: the twin's instruments) or a real arm's port
+        /// (serial:PATH[:PROTOCOL][:BAUD], record:FILE, print).
+        #[arg(long, default_value = "twin")]
+        port: String,
+        /// On a real arm: the ruler's and protractor's figures (and corner
+        /// units); what is not there is asked for on the terminal.
+        #[arg(long)]
+        measurements: Option<PathBuf>,
         #[arg(long, default_value = "out/robot.toml")]
         out: PathBuf,
     },
@@ -587,10 +595,39 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Calibrate {
-            what: CalibrateWhat::Robot { scene, seed, out },
+            what:
+                CalibrateWhat::Robot {
+                    scene,
+                    seed,
+                    port,
+                    measurements,
+                    out,
+                },
         } => {
             let scene = load_scene(&scene)?;
-            let cal = marineblue::rig::calibrate_robot(&scene, seed.unwrap_or(scene.seed))?;
+            let port: marineblue::hw::port::PortSpec =
+                port.parse().map_err(|e| anyhow::anyhow!("--port {e}"))?;
+            let cal = if port == marineblue::hw::port::PortSpec::Twin {
+                if measurements.is_some() {
+                    anyhow::bail!("--measurements is for a real arm: give --port too");
+                }
+                marineblue::rig::calibrate_robot(&scene, seed.unwrap_or(scene.seed))?
+            } else {
+                use marineblue::hw::bench::{Measurements, OperatorBench, Terminal};
+                let m = match &measurements {
+                    Some(p) => Measurements::load(p).map_err(anyhow::Error::msg)?,
+                    None => Measurements::default(),
+                };
+                let mut driver = port.open().map_err(anyhow::Error::msg)?;
+                let plan = marineblue::rig::robot_plan(&scene);
+                let mut ask = Terminal;
+                let mut bench = OperatorBench::new(driver.as_mut(), m, &mut ask, plan.clone());
+                let cal = marineblue::robot::calibration::calibrate(&mut bench, &plan);
+                if let Some(e) = bench.error.take() {
+                    anyhow::bail!("robot calibration stopped: {e}");
+                }
+                cal?
+            };
             create_parent(&out)?;
             cal.save(&out)
                 .with_context(|| format!("cannot write {}", out.display()))?;

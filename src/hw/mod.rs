@@ -9,6 +9,7 @@
 //! The wall clock here is the one place below `main` that reads and sleeps
 //! on wall time: on hardware the table's time *is* wall time.
 
+pub mod bench;
 pub mod camera;
 pub mod person;
 pub mod port;

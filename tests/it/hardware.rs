@@ -184,3 +184,139 @@ fn real_ports_and_cameras_fail_naming_what_is_missing() {
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(err.contains("ssc32") && err.contains("not built"), "{err}");
 }
+
+/// The twin's instruments, with every figure they give written down — as a
+/// person with a ruler and a protractor writes them.
+struct Notebook<'a> {
+    inner: marineblue::sim::instruments::SimBench<'a>,
+    lengths: Option<[f64; 5]>,
+    readings: Vec<(usize, i32, bool, f64)>,
+    corners: Vec<[i32; 4]>,
+}
+
+impl marineblue::robot::calibration::CalibrationBench for Notebook<'_> {
+    fn measure_lengths(&mut self) -> [f64; 5] {
+        let l = self.inner.measure_lengths();
+        self.lengths = Some(l);
+        l
+    }
+    fn protractor(&mut self, servo: usize, units: i32, from_below: bool) -> f64 {
+        let d = self.inner.protractor(servo, units, from_below);
+        self.readings.push((servo, units, from_below, d));
+        d
+    }
+    fn jog_over(&mut self, square: shakmaty::Square, start: [i32; 4]) -> [i32; 4] {
+        let u = self.inner.jog_over(square, start);
+        self.corners.push(u);
+        u
+    }
+}
+
+/// `calibrate robot` at a real arm: the figures a person measured, from a
+/// file, give exactly the calibration the same figures give in the twin;
+/// the arm is moved through the port to every pose read; a figure nobody
+/// gives is a clear error; corners can be trained by jogging on the terminal.
+#[test]
+fn robot_calibration_at_a_real_arm_from_measured_figures() {
+    use marineblue::robot::calibration::{self as cal, RobotCalibration};
+    let scene = default_scene();
+    let plan = marineblue::rig::robot_plan(&scene);
+    let mut world = marineblue::sim::World::new(&scene, &shakmaty::Board::empty(), 1);
+    let mut book = Notebook {
+        inner: marineblue::sim::instruments::SimBench {
+            world: &mut world,
+            commands: 0,
+        },
+        lengths: None,
+        readings: Vec::new(),
+        corners: Vec::new(),
+    };
+    let want = cal::calibrate(&mut book, &plan).expect("the twin's calibration");
+    let dir = std::env::temp_dir().join(format!("marineblue-it-{}-hwcal", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let readings: Vec<String> = book
+        .readings
+        .iter()
+        .map(|(s, u, below, d)| {
+            format!(
+                "  {{ servo = {}, units = {u}, approach = \"{}\", deg = {d:?} }},",
+                s + 1,
+                if *below { "below" } else { "above" }
+            )
+        })
+        .collect();
+    let l = book.lengths.unwrap();
+    let corners: Vec<String> = book.corners.iter().map(|c| format!("{c:?}")).collect();
+    let file = |name: &str, with_corners: bool, skip_first: bool| {
+        let p = dir.join(name);
+        let mut text = format!(
+            "lengths_mm = [{:?}, {:?}, {:?}, {:?}, {:?}]\nprotractor = [\n{}\n]\n",
+            l[0],
+            l[1],
+            l[2],
+            l[3],
+            l[4],
+            readings[usize::from(skip_first)..].join("\n")
+        );
+        if with_corners {
+            text.push_str(&format!("corners_units = [{}]\n", corners.join(", ")));
+        }
+        std::fs::write(&p, text).unwrap();
+        p
+    };
+    let run = |m: &std::path::Path, stdin: &str| {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_marineblue"))
+            .args(["calibrate", "robot", "--port"])
+            .arg(format!("record:{}", dir.join("commands.txt").display()))
+            .arg("--measurements")
+            .arg(m)
+            .arg("--out")
+            .arg(dir.join("robot.toml"))
+            .current_dir(repo_path(""))
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        use std::io::Write;
+        let _ = child.stdin.take().unwrap().write_all(stdin.as_bytes());
+        child.wait_with_output().unwrap()
+    };
+    let r = run(&file("all.toml", true, false), "");
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let got = RobotCalibration::load(&dir.join("robot.toml")).unwrap();
+    assert_eq!(got, want, "the same figures, the same calibration");
+    let commands = std::fs::read_to_string(dir.join("commands.txt")).unwrap();
+    let moves = commands.lines().filter(|c| c.starts_with("move ")).count();
+    assert!(
+        moves >= 5 * 9 * 2 * 2,
+        "every protractor pose reached, from both sides: {moves}"
+    );
+
+    let r = run(&file("missing.toml", true, true), "");
+    assert!(!r.status.success());
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        err.contains("no answer to") && err.contains("Protractor: servo 1"),
+        "{err}"
+    );
+
+    // Corners by jogging on the terminal: accept the drawing's start poses.
+    let r = run(
+        &file("jog.toml", false, false),
+        "done\ndone\ndone\n2 +5\n2 -5\ndone\n",
+    );
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        err.contains("Jog the grasp point over the centre of a1"),
+        "{err}"
+    );
+    if r.status.success() {
+        let got = RobotCalibration::load(&dir.join("robot.toml")).unwrap();
+        assert_eq!(got.lengths_mm, want.lengths_mm);
+    } else {
+        // The drawing's start poses are a few mm off: the corner fit may
+        // refuse them, and says so.
+        assert!(err.contains("corner"), "{err}");
+    }
+}
