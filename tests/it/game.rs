@@ -488,27 +488,37 @@ fn twin(scene: &marineblue::scene::Scene, seed: u64) -> marineblue::sim::table::
     marineblue::rig::twin_table(&cfg).expect("the twin's table")
 }
 
+/// A counting table on the default twin, and both calibrations made there.
+fn counting_table(
+    scene: &marineblue::scene::Scene,
+    blind_when_driven: bool,
+) -> (
+    CountingTable,
+    marineblue::vision::calibration::VisionCalibration,
+    marineblue::robot::calibration::RobotCalibration,
+) {
+    let table = CountingTable {
+        inner: twin(scene, 1),
+        captures: Default::default(),
+        turns: Default::default(),
+        blind_when_driven,
+        driven: false,
+        blinded: false,
+        sent_blind: Default::default(),
+    };
+    let vision = marineblue::rig::calibrate_vision(scene, 1).unwrap();
+    let robot = marineblue::rig::calibrate_robot(scene, 1).unwrap();
+    (table, vision, robot)
+}
+
 #[test]
 fn the_loop_plays_on_any_table() {
     let scene = default_scene();
     if !graphics_adapter() {
         return;
     }
-    let camera = marineblue::render::Camera::new(&scene, 1).expect("a camera");
-    let vision = marineblue::rig::calibrate_vision(&scene, 1).unwrap();
-    let robot = marineblue::rig::calibrate_robot(&scene, 1).unwrap();
-    drop(camera);
-    let captures = std::rc::Rc::new(std::cell::Cell::new(0));
-    let opponent_moves = std::rc::Rc::new(std::cell::Cell::new(0));
-    let table = CountingTable {
-        inner: twin(&scene, 1),
-        captures: captures.clone(),
-        turns: opponent_moves.clone(),
-        blind_when_driven: false,
-        driven: false,
-        blinded: false,
-        sent_blind: Default::default(),
-    };
+    let (table, vision, robot) = counting_table(&scene, false);
+    let (captures, opponent_moves) = (table.captures.clone(), table.turns.clone());
     let cfg = marineblue::game::GameConfig {
         robot_engine: "builtin:depth=2".parse().unwrap(),
         human: "engine:builtin:depth=1".parse().unwrap(),
@@ -542,19 +552,7 @@ fn no_frame_means_no_motion() {
     if !graphics_adapter() {
         return;
     }
-    let camera = marineblue::render::Camera::new(&scene, 1).expect("a camera");
-    let vision = marineblue::rig::calibrate_vision(&scene, 1).unwrap();
-    let robot = marineblue::rig::calibrate_robot(&scene, 1).unwrap();
-    drop(camera);
-    let table = CountingTable {
-        inner: twin(&scene, 1),
-        captures: Default::default(),
-        turns: Default::default(),
-        blind_when_driven: true,
-        driven: false,
-        blinded: false,
-        sent_blind: Default::default(),
-    };
+    let (table, vision, robot) = counting_table(&scene, true);
     let sent_blind = table.sent_blind.clone();
     let cfg = marineblue::game::GameConfig {
         max_plies: 4,

@@ -198,6 +198,33 @@ fn a_hand_over_the_board_is_occlusion() {
 /// Which squares (file, rank) a calibration trains on.
 type SquareFilter = fn(usize, usize) -> bool;
 
+/// Calibrates on the squares `train` picks (placement known through `h`)
+/// and classifies the whole frame: the class map and the occupancy threshold.
+fn classified(
+    img: &RgbImage,
+    h: &board::Homography,
+    layout: &Board,
+    train: SquareFilter,
+) -> (ClassMap, f64) {
+    let settings = calibration::CalibrationSettings::default();
+    let (classifier, threshold) = calibration::fit_on_region(
+        img,
+        h,
+        layout,
+        train,
+        settings.max_distance,
+        settings.window_radius,
+    )
+    .unwrap();
+    let mut map = ClassMap {
+        width: img.width(),
+        height: img.height(),
+        classes: Vec::new(),
+    };
+    classifier.classify_into(img.as_raw(), &mut map.classes);
+    (map, threshold)
+}
+
 #[test]
 fn real_raspberry_turk_frame_held_out_half() {
     let img: RgbImage = image::open(repo_path("tests/data/rawcapture.png"))
@@ -216,21 +243,7 @@ fn real_raspberry_turk_frame_held_out_half() {
         ("ranks 5-8", |_, r| r >= 4),
     ];
     for (name, train) in halves {
-        let (classifier, threshold) = calibration::fit_on_region(
-            &img,
-            &h,
-            &layout,
-            train,
-            settings.max_distance,
-            settings.window_radius,
-        )
-        .unwrap();
-        let mut map = ClassMap {
-            width: img.width(),
-            height: img.height(),
-            classes: Vec::new(),
-        };
-        classifier.classify_into(img.as_raw(), &mut map.classes);
+        let (map, threshold) = classified(&img, &h, &layout, train);
         let (read, _) = board::occupancy(
             &map,
             &h,
@@ -321,21 +334,7 @@ fn real_frame_board_found_by_its_corners() {
     let halves: [(&str, SquareFilter); 2] =
         [("files a-d", |f, _| f < 4), ("ranks 5-8", |_, r| r >= 4)];
     for (name, train) in halves {
-        let (classifier, threshold) = calibration::fit_on_region(
-            &img,
-            &known,
-            &layout,
-            train,
-            settings.max_distance,
-            settings.window_radius,
-        )
-        .unwrap();
-        let mut map = ClassMap {
-            width: img.width(),
-            height: img.height(),
-            classes: Vec::new(),
-        };
-        classifier.classify_into(img.as_raw(), &mut map.classes);
+        let (map, threshold) = classified(&img, &known, &layout, train);
         let corners = board::find_corners(&map, &mut board::Scratch::default())
             .unwrap_or_else(|e| panic!("trained on {name}: no board found: {e}"));
         let (lo, hi) = (f64::from(margin), f64::from(side - margin));
