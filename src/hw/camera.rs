@@ -5,7 +5,9 @@
 //! - `dir:PATH` — the image files of a folder in name order, one per frame
 //!   (recorded frames); the last one repeats once they run out;
 //! - `http://HOST:PORT/PATH` — one GET per frame, PNG or JPEG, as phone
-//!   webcam apps and mjpg-streamer (`?action=snapshot`) serve them.
+//!   webcam apps and mjpg-streamer (`?action=snapshot`) serve them;
+//! - `v4l2:/dev/videoN[:WxH]` — a webcam through Video4Linux2 (YUYV, MJPEG
+//!   or RGB24, memory-mapped buffers).
 //!
 //! Every frame must have the calibration's resolution; every read is
 //! bounded (size, time) and a failure names the source.
@@ -34,6 +36,10 @@ pub enum CameraSpec {
         host: String,
         port: u16,
         path: String,
+    },
+    V4l2 {
+        device: PathBuf,
+        size: Option<[u32; 2]>,
     },
 }
 
@@ -71,13 +77,37 @@ impl std::str::FromStr for CameraSpec {
                 path: path.to_string(),
             });
         }
-        if s.starts_with("v4l2:") || s.starts_with("https://") {
+        if let Some(rest) = s.strip_prefix("v4l2:") {
+            let (device, size) = match rest.rsplit_once(':') {
+                Some((d, wh)) if wh.contains('x') => {
+                    let (w, h) = wh.split_once('x').unwrap_or((wh, ""));
+                    let n = |v: &str| {
+                        v.parse::<u32>()
+                            .ok()
+                            .filter(|x| (16..=8192).contains(x))
+                            .ok_or_else(|| {
+                                format!("--camera {s:?}: size {wh:?} is not WxH (e.g. 640x480)")
+                            })
+                    };
+                    (d, Some([n(w)?, n(h)?]))
+                }
+                _ => (rest, None),
+            };
+            if device.is_empty() {
+                return Err(format!("--camera {s:?}: expected v4l2:/dev/videoN[:WxH]"));
+            }
+            return Ok(CameraSpec::V4l2 {
+                device: device.into(),
+                size,
+            });
+        }
+        if s.starts_with("https://") {
             return Err(format!(
-                "--camera {s:?}: not supported in this build; serve the webcam as HTTP snapshots (mjpg-streamer, a phone webcam app) and use http://HOST:PORT/PATH"
+                "--camera {s:?}: HTTPS is not supported; use http:// on the local network"
             ));
         }
         Err(format!(
-            "--camera {s:?}: expected twin, file:PATH, dir:PATH or http://HOST:PORT/PATH"
+            "--camera {s:?}: expected twin, file:PATH, dir:PATH, http://HOST:PORT/PATH or v4l2:/dev/videoN[:WxH]"
         ))
     }
 }
@@ -102,12 +132,28 @@ impl CameraSpec {
                 path: path.clone(),
                 resolution,
             }),
+            #[cfg(feature = "v4l2")]
+            CameraSpec::V4l2 { device, size } => {
+                Box::new(super::v4l2::V4l2Camera::open(device, size.or(resolution))?)
+            }
+            #[cfg(not(feature = "v4l2"))]
+            CameraSpec::V4l2 { device, .. } => {
+                return Err(format!(
+                    "--camera v4l2:{}: this build has no Video4Linux2 support: build with `cargo build --release --features v4l2` (needs Debian's libclang-dev), or serve the webcam as HTTP snapshots",
+                    device.display()
+                ))
+            }
         })
     }
 }
 
 /// Decodes a PNG or JPEG of the expected size.
-fn decode(bytes: &[u8], resolution: Option<[u32; 2]>, source: &str) -> Result<RgbImage, String> {
+#[cfg_attr(not(feature = "v4l2"), allow(dead_code))]
+pub(super) fn decode(
+    bytes: &[u8],
+    resolution: Option<[u32; 2]>,
+    source: &str,
+) -> Result<RgbImage, String> {
     let img = image::load_from_memory(bytes)
         .map_err(|e| format!("{source}: not a PNG or JPEG image: {e}"))?
         .to_rgb8();
@@ -299,7 +345,20 @@ mod tests {
             "dir:frames".parse::<CameraSpec>(),
             Ok(CameraSpec::Dir("frames".into()))
         );
-        for bad in ["cam0", "http://:80/", "http://h:x/", "v4l2:/dev/video0"] {
+        assert_eq!(
+            "v4l2:/dev/video0:640x480".parse::<CameraSpec>(),
+            Ok(CameraSpec::V4l2 {
+                device: "/dev/video0".into(),
+                size: Some([640, 480])
+            })
+        );
+        for bad in [
+            "cam0",
+            "http://:80/",
+            "http://h:x/",
+            "v4l2:",
+            "v4l2:/dev/video0:640x0",
+        ] {
             assert!(bad.parse::<CameraSpec>().is_err(), "{bad}");
         }
     }

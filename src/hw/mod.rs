@@ -2,7 +2,7 @@
 //! controller port and a person, with the wall clock — the same seams the
 //! twin implements, so the same loop plays on it.
 //!
-//! - [`camera`]: `file:`, `dir:`, `http://` frame sources;
+//! - [`camera`]: `file:`, `dir:`, `http://` frame sources, [`v4l2`] a webcam;
 //! - [`port`]: `serial:PATH[:PROTOCOL][:BAUD]`, `record:FILE`, `print`;
 //! - [`person`]: the person at the terminal.
 //!
@@ -13,6 +13,8 @@ pub mod bench;
 pub mod camera;
 pub mod person;
 pub mod port;
+#[cfg(feature = "v4l2")]
+pub mod v4l2;
 
 use std::time::{Duration, Instant};
 
