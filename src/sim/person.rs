@@ -30,6 +30,9 @@ pub struct PersonPlan {
     pub linger: Option<(usize, f64)>,
     /// Castling as two separate touches (king, then rook after a pause, s).
     pub castling_pause_s: f64,
+    /// At this ply the person first picks up one of its pieces, holds it a
+    /// moment and puts it back (thinking with a piece in hand), then moves.
+    pub touch_first: Option<usize>,
 }
 
 impl Default for PersonPlan {
@@ -40,6 +43,7 @@ impl Default for PersonPlan {
             illegal_at: None,
             linger: None,
             castling_pause_s: 1.0,
+            touch_first: None,
         }
     }
 }
@@ -156,6 +160,34 @@ impl SimPerson {
             ),
         };
         world.hand.push(HandJob::Wait { seconds: think });
+        if self.plan.touch_first == Some(ply) {
+            // A piece it will not move: lifted, held over its square, put back.
+            let moving = mv.from();
+            let touched = self
+                .pos
+                .board()
+                .by_color(self.color)
+                .into_iter()
+                .find(|sq| Some(*sq) != moving)
+                .and_then(|sq| Some((sq, world.piece_on(sq)?)));
+            if let Some((sq, piece)) = touched {
+                let c = frames::square_center_mm(
+                    &world.scene,
+                    u8::from(sq.file()),
+                    u8::from(sq.rank()),
+                );
+                world.hand.push(HandJob::Transfer {
+                    piece,
+                    to_mm: c,
+                    scatter: true,
+                });
+                world.hand.push(HandJob::Rest);
+                world.hand.push(HandJob::Wait { seconds: 1.0 });
+                self.log.push(format!(
+                    "ply {ply}: picked up the piece on {sq} and put it back"
+                ));
+            }
+        }
         if self.plan.illegal_at == Some(ply) {
             if let Some((piece, home)) = illegal_attempt(&self.pos, world) {
                 self.log

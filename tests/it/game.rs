@@ -810,3 +810,19 @@ fn castling_in_two_touches_is_read_as_castling() {
         assert_eq!(redone, redo, "pause {pause}: {:?}", r.faults);
     }
 }
+
+/// A piece picked up and put back before the real move is waited out, not
+/// misread as a move.
+#[test]
+fn a_piece_picked_up_and_put_back_is_not_a_move() {
+    if !graphics_adapter() {
+        return;
+    }
+    let r = play_with_person("touch", "engine:builtin:depth=2", 4, |p| {
+        p.touch_first = Some(3)
+    });
+    assert_eq!(r.plies, 4, "{:?}", r.faults);
+    assert_eq!(r.unrecovered_faults, 0, "{:?}", r.faults);
+    assert_eq!(r.vision_mismatches, 0);
+    assert_eq!(r.moves[2].uci, r.moves[2].detected_uci.clone().unwrap());
+}
