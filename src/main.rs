@@ -240,6 +240,16 @@ enum Command {
         /// PGN files the page may name for the simulated person (pgn: specs).
         #[arg(long = "pgn-allow", num_args = 1.., value_name = "PATH")]
         pgn_allow: Vec<PathBuf>,
+        /// twin (default) or a real camera (file:, dir:, http://, v4l2:).
+        #[arg(long, default_value = "twin")]
+        camera: String,
+        /// twin (default) or a real controller port (serial:…, record:FILE, print).
+        #[arg(long, default_value = "twin")]
+        port: String,
+        /// sim (the twin's person, chosen on the page) or gui (a person at a
+        /// real board, told and asked through the page).
+        #[arg(long, default_value = "sim")]
+        opponent: String,
     },
     /// Benchmark figures.
     Bench {
@@ -737,12 +747,39 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             robot,
             engine_allow,
             pgn_allow,
+            camera,
+            port,
+            opponent,
         } => {
             let sc = load_scene_for_a_game(&scene)?;
+            let camera: marineblue::hw::camera::CameraSpec =
+                camera.parse().map_err(anyhow::Error::msg)?;
+            let port: marineblue::hw::port::PortSpec =
+                port.parse().map_err(|e| anyhow::anyhow!("--port {e}"))?;
+            let real = match (camera, port, opponent.as_str()) {
+                (
+                    marineblue::hw::camera::CameraSpec::Twin,
+                    marineblue::hw::port::PortSpec::Twin,
+                    "sim",
+                ) => None,
+                (camera, port, "gui")
+                    if camera != marineblue::hw::camera::CameraSpec::Twin
+                        && port != marineblue::hw::port::PortSpec::Twin =>
+                {
+                    if vision.is_none() || robot.is_none() {
+                        anyhow::bail!("on a real table the GUI needs --vision FILE and --robot FILE");
+                    }
+                    Some(marineblue::gui::workbench::RealTable { camera, port })
+                }
+                _ => anyhow::bail!(
+                    "the GUI plays either in the twin (no --camera/--port, --opponent sim) or on a real table (--camera, --port and --opponent gui)"
+                ),
+            };
             let allowed = marineblue::gui::workbench::Allowed::new(&engine_allow, &pgn_allow)
                 .map_err(anyhow::Error::msg)?;
             let cfg = marineblue::gui::workbench::WorkbenchConfig {
                 allowed,
+                real,
                 seed: seed.unwrap_or(sc.seed),
                 scene: sc,
                 scene_path: scene.display().to_string(),

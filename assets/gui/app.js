@@ -113,6 +113,17 @@ function renderArm(arm) {
     : `Grasp point, as the calibration in use sees it: off the board at (${g.board_mm.map((v) => v.toFixed(0)).join(", ")}) mm`;
 }
 
+// What the loop says to a person at a real board, and its one question.
+function renderDesk(desk) {
+  if (!desk) return;
+  const panel = $("desk-panel");
+  panel.hidden = desk.said.length === 0 && !desk.question;
+  const html = desk.said.slice().reverse().map((m) => `<li>${escapeHtml(m)}</li>`).join("");
+  if ($("desk").dataset.html !== html) { $("desk").innerHTML = html; $("desk").dataset.html = html; }
+  $("question").hidden = !desk.question;
+  $("question-text").textContent = desk.question || "";
+}
+
 function renderEvents(events) {
   const ul = $("events");
   const last = events.length ? events[events.length - 1].seq : 0;
@@ -195,6 +206,7 @@ async function refresh() {
   renderGame(state.game);
   renderArm(state.arm);
   renderEvents(state.events);
+  renderDesk(state.desk);
   renderVision(state.vision);
   renderRobot(state.robot);
 }
@@ -203,6 +215,8 @@ function on(id, f) { $(id).addEventListener("click", f); }
 
 on("btn-new", () => act("new-game", { robot_engine: $("engine").value, robot_color: $("robot-color").value, human: $("human").value }));
 on("btn-play", () => act("play"));
+document.querySelectorAll("#question button.piece").forEach((b) =>
+  b.addEventListener("click", () => act("promotion", { piece: b.dataset.piece })));
 on("btn-pause", () => act("pause"));
 on("btn-step", () => act("step"));
 on("btn-illegal", () => act("stage-illegal-move"));

@@ -18,6 +18,7 @@
 //! only from the `--engine-allow` list (see [`workbench::Allowed`]).
 
 pub mod guard;
+pub mod person;
 pub mod workbench;
 
 use std::net::SocketAddr;
@@ -203,6 +204,14 @@ async fn action(State(app): State<AppState>, body: String) -> Response {
         Ok(a) => a,
         Err(e) => return refused(StatusCode::BAD_REQUEST, format!("bad action: {e}")),
     };
+    // The answer to the promotion question goes straight to the waiting
+    // game: the worker is busy in that very ply.
+    if let Action::Promotion { piece } = action {
+        return match lock(&app.live).answer_promotion(piece) {
+            Ok(message) => Json(json!({"ok": true, "message": message})).into_response(),
+            Err(error) => refused(StatusCode::BAD_REQUEST, error),
+        };
+    }
     let (tx, rx) = tokio::sync::oneshot::channel();
     if app.worker.send((action, tx)).is_err() {
         return refused(

@@ -118,6 +118,11 @@ pub enum Action {
     RobotSave {
         name: String,
     },
+    /// The person's answer to "which piece?" (`q`, `r`, `b`, `n`); handled
+    /// at once by the server, as the game waits for it.
+    Promotion {
+        piece: char,
+    },
 }
 
 /// Something the page should tell the user.
@@ -145,6 +150,10 @@ pub struct Live {
     maps: Vec<crate::robot::calibration::ServoMap>,
     state: Option<PageState>,
     version: u64,
+    /// What the person at a real board is told (`--opponent gui`).
+    pub(super) desk: super::person::DeskView,
+    /// Where the page's answer to the promotion question goes.
+    pub(super) answer: Option<std::sync::mpsc::Sender<shakmaty::Role>>,
 }
 
 impl Live {
@@ -158,7 +167,30 @@ impl Live {
             maps: Vec::new(),
             state: None,
             version: 0,
+            desk: Default::default(),
+            answer: None,
         }
+    }
+
+    /// The page's answer to the promotion question.
+    ///
+    /// # Errors
+    /// No question is waiting.
+    pub fn answer_promotion(&mut self, piece: char) -> Result<String, String> {
+        let role = match piece.to_ascii_lowercase() {
+            'q' => shakmaty::Role::Queen,
+            'r' => shakmaty::Role::Rook,
+            'b' => shakmaty::Role::Bishop,
+            'n' => shakmaty::Role::Knight,
+            other => return Err(format!("piece {other:?}: expected q, r, b or n")),
+        };
+        if self.desk.question.is_none() {
+            return Err("no question is waiting for an answer".into());
+        }
+        let tx = self.answer.as_ref().ok_or("no person at a real board")?;
+        tx.send(role)
+            .map_err(|_| "the game is no longer waiting".to_string())?;
+        Ok(format!("{role:?} it is"))
     }
 
     fn put(&mut self, name: &'static str, img: RgbImage) {
@@ -254,6 +286,7 @@ impl Live {
         let mut s = self.state.clone()?;
         s.images = self.images.iter().map(|(n, v, _)| (*n, *v)).collect();
         s.reading = self.reading.clone();
+        s.desk = self.desk.clone();
         if let Some(units) = self.units {
             for (i, servo) in s.arm.servos.iter_mut().enumerate().take(5) {
                 servo.units = units[i].round() as i32;
@@ -285,6 +318,8 @@ pub struct PageState {
     pub images: BTreeMap<&'static str, u64>,
     /// What vision made of the last live frame.
     pub reading: Option<ReadingView>,
+    /// What the person at a real board is told, and the question waiting.
+    pub desk: super::person::DeskView,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -415,6 +450,16 @@ pub struct WorkbenchConfig {
     pub robot: Option<RobotCalibration>,
     /// The engine programs and PGN files the page may name.
     pub allowed: Allowed,
+    /// A real table (camera and port) with the person playing through the
+    /// page; `None`: the twin with its simulated person.
+    pub real: Option<RealTable>,
+}
+
+/// The real table the GUI plays on.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RealTable {
+    pub camera: crate::hw::camera::CameraSpec,
+    pub port: crate::hw::port::PortSpec,
 }
 
 /// What the page may make this process run or read, given on the command
@@ -546,7 +591,7 @@ pub enum StartError {
 /// The simulated person of a new game unless the page says otherwise.
 pub const DEFAULT_HUMAN: &str = "engine:builtin:depth=2";
 
-fn lock(live: &Mutex<Live>) -> std::sync::MutexGuard<'_, Live> {
+pub(super) fn lock(live: &Mutex<Live>) -> std::sync::MutexGuard<'_, Live> {
     // A panic while holding the lock leaves images, never broken invariants.
     live.lock().unwrap_or_else(|e| e.into_inner())
 }
@@ -814,6 +859,10 @@ impl Workbench {
                     path.display()
                 ))
             }
+            Action::RobotClearBoard if self.cfg.real.is_some() => Err(
+                "on a real table, calibrate the arm with `marineblue calibrate robot --port …` (the page's bench is the twin's)".into(),
+            ),
+            Action::Promotion { piece } => lock(&self.live).answer_promotion(piece),
             Action::RobotClearBoard => {
                 let scene = &self.cfg.scene;
                 // The arm stays where it is: the host keeps its set-points.
@@ -1311,6 +1360,7 @@ impl Workbench {
             events: self.events.clone(),
             images: BTreeMap::new(),
             reading: None,
+            desk: Default::default(),
         };
         let mut live = lock(&self.live);
         live.state = Some(state);
@@ -1338,12 +1388,27 @@ fn game_for(
     cfg.seed = wb.seed;
     cfg.robot_engine = spec;
     cfg.robot_color = color;
-    cfg.human = human.parse()?;
     cfg.max_plies = MAX_PLIES;
-    let table = crate::rig::twin_table(&cfg).map_err(|e| e.to_string())?;
-    cfg.opponent_name = crate::rig::person_name(&cfg, &table);
-    let mut game = Game::new(cfg, Box::new(table), vision.clone(), robot.clone(), 0.0)
-        .map_err(|e| e.to_string())?;
+    let table: Box<dyn Table> = match &wb.real {
+        // A real table: the person plays through the page, on the wall clock.
+        Some(real) => {
+            cfg.opponent_name = "person".into();
+            Box::new(crate::hw::HardwareTable {
+                camera: real.camera.open(Some(vision.resolution))?,
+                port: Box::new(crate::hw::port::LazyPort::new(real.port.clone())),
+                opponent: Box::new(super::person::GuiPerson::new(live.clone())),
+                clock: Box::new(crate::hw::WallClock::default()),
+            })
+        }
+        None => {
+            cfg.human = human.parse()?;
+            let table = crate::rig::twin_table(&cfg).map_err(|e| e.to_string())?;
+            cfg.opponent_name = crate::rig::person_name(&cfg, &table);
+            Box::new(table)
+        }
+    };
+    let mut game =
+        Game::new(cfg, table, vision.clone(), robot.clone(), 0.0).map_err(|e| e.to_string())?;
     let live = live.clone();
     game.set_frame_observer(Box::new(move |seen| lock(&live).show_seen(seen)));
     Ok(game)

@@ -111,6 +111,48 @@ impl PortSpec {
     }
 }
 
+/// A port opened when first used (a GUI opens a new game's table while
+/// the last game still holds the serial port; a serial port is exclusive).
+pub struct LazyPort {
+    spec: PortSpec,
+    inner: Option<Box<dyn ServoDriver>>,
+}
+
+impl LazyPort {
+    pub fn new(spec: PortSpec) -> LazyPort {
+        LazyPort { spec, inner: None }
+    }
+
+    fn port(&mut self) -> Result<&mut dyn ServoDriver, DriverError> {
+        if self.inner.is_none() {
+            let p = self.spec.open().map_err(|message| DriverError::Port {
+                port: format!("{:?}", self.spec),
+                message,
+            })?;
+            self.inner = Some(p);
+        }
+        match self.inner.as_mut() {
+            Some(p) => Ok(p.as_mut()),
+            None => Err(DriverError::Port {
+                port: format!("{:?}", self.spec),
+                message: "not open".into(),
+            }),
+        }
+    }
+}
+
+impl ServoDriver for LazyPort {
+    fn send(&mut self, native: &str) -> Result<(), DriverError> {
+        self.port()?.send(native)
+    }
+    fn wait_motion(&mut self) -> Result<(), DriverError> {
+        self.port()?.wait_motion()
+    }
+    fn pause(&mut self, seconds: f64) -> Result<(), DriverError> {
+        self.port()?.pause(seconds)
+    }
+}
+
 /// `record:FILE`.
 pub struct RecordFile {
     path: PathBuf,

@@ -642,6 +642,7 @@ fn the_workbench_refuses_bad_actions_with_what_to_do() {
         vision: None,
         robot: None,
         allowed: Default::default(),
+        real: None,
     })
     .expect("the workbench starts");
     let refused = |wb: &mut Workbench, a: Action| wb.act(a).expect_err("refused");
@@ -965,4 +966,122 @@ go();
     );
     assert_eq!(status, 200, "{body}");
     assert_eq!(page_state(port)["vision"]["has_frame"], json!(true));
+}
+
+/// The GUI on a real table (a `dir:` camera of recorded frames, a
+/// `record:` port) with the person playing through the page: what the loop
+/// says appears on the page; the promotion question is answered from the
+/// page straight to the waiting game; the twin's bench is refused.
+#[test]
+fn the_gui_on_a_real_table_talks_to_the_person_through_the_page() {
+    use marineblue::gui::workbench::{Action, RealTable, Workbench, WorkbenchConfig};
+    use marineblue::hw::{camera::CameraSpec, port::PortSpec};
+    use shakmaty::Position;
+    if !crate::support::graphics_adapter() {
+        return;
+    }
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("gui-real-table");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let scene = crate::support::default_scene();
+    let mut pos = shakmaty::Chess::default();
+    let start = pos.clone();
+    let e4 = shakmaty::uci::UciMove::from_ascii(b"e2e4")
+        .unwrap()
+        .to_move(&pos)
+        .unwrap();
+    pos.play_unchecked(e4);
+    // The first frame is the page's first look; then the person's move
+    // (read twice) and the safety look; then the robot's move.
+    let frames = crate::support::recorded_frames(&dir, &[start, pos], &[0, 1, 1, 1]);
+    let mut wb = Workbench::new(WorkbenchConfig {
+        seed: scene.seed,
+        scene: scene.clone(),
+        scene_path: "scenes/marineblue.toml".into(),
+        out: dir.join("out"),
+        vision: Some(marineblue::rig::calibrate_vision(&scene, 1).unwrap()),
+        robot: Some(marineblue::rig::calibrate_robot(&scene, 1).unwrap()),
+        allowed: Default::default(),
+        real: Some(RealTable {
+            camera: CameraSpec::Dir(frames),
+            port: PortSpec::Record(dir.join("commands.txt")),
+        }),
+    })
+    .expect("the workbench starts on a real table");
+    wb.act(Action::Step).expect("the person's ply");
+    let live = wb.live();
+    let state = serde_json::to_value(live.lock().unwrap().state()).unwrap();
+    let said = state["desk"]["said"].to_string();
+    assert!(
+        said.contains("Your move.") && said.contains("I saw e4."),
+        "{said}"
+    );
+    assert_eq!(state["game"]["moves"][0]["detected_uci"], "e2e4", "{state}");
+    assert_eq!(state["game"]["white"], "person", "the person plays White");
+    let e = wb.act(Action::RobotClearBoard).expect_err("no twin bench");
+    assert!(e.contains("calibrate robot --port"), "{e}");
+    // No question waiting: an answer is refused.
+    let e = live
+        .lock()
+        .unwrap()
+        .answer_promotion('n')
+        .expect_err("nothing asked");
+    assert!(e.contains("no question"), "{e}");
+}
+
+/// "Which piece?" through the page: the question appears, the page's
+/// answer reaches the waiting game; no answer in time means a queen.
+#[test]
+fn the_promotion_question_is_answered_from_the_page() {
+    use marineblue::game::seams::Opponent;
+    use marineblue::gui::person::GuiPerson;
+    let scene = crate::support::default_scene();
+    let Ok(wb) =
+        marineblue::gui::workbench::Workbench::new(marineblue::gui::workbench::WorkbenchConfig {
+            seed: scene.seed,
+            scene: scene.clone(),
+            scene_path: "scenes/marineblue.toml".into(),
+            out: PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("gui-promotion"),
+            vision: None,
+            robot: None,
+            allowed: Default::default(),
+            real: None,
+        })
+    else {
+        assert!(
+            std::env::var("CI").as_deref() != Ok("true"),
+            "CI needs a graphics adapter"
+        );
+        return;
+    };
+    let live = wb.live();
+    let mut person = GuiPerson::new(live.clone());
+    let page = {
+        let live = live.clone();
+        std::thread::spawn(move || {
+            let t0 = Instant::now();
+            loop {
+                let asked = live
+                    .lock()
+                    .unwrap()
+                    .state()
+                    .map(|s| s.desk.question.is_some());
+                if asked == Some(true) || t0.elapsed() > Duration::from_secs(10) {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            live.lock().unwrap().answer_promotion('n')
+        })
+    };
+    let got = person.promotion(shakmaty::Square::E8, 20.0);
+    assert_eq!(page.join().unwrap(), Ok("Knight it is".into()));
+    assert_eq!(got, Some(shakmaty::Role::Knight));
+    let t0 = Instant::now();
+    assert_eq!(
+        person.promotion(shakmaty::Square::E8, 0.3),
+        None,
+        "no answer: the loop takes a queen"
+    );
+    assert!(t0.elapsed() < Duration::from_secs(2));
 }

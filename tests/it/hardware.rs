@@ -6,7 +6,7 @@
 use std::process::{Command, Stdio};
 
 use marineblue::engine::{builtin::Builtin, Engine, Limits};
-use shakmaty::{fen::Fen, uci::UciMove, CastlingMode, Chess, EnPassantMode, Position};
+use shakmaty::{uci::UciMove, CastlingMode, Chess, Position};
 
 use crate::support::*;
 
@@ -26,8 +26,7 @@ fn a_game_on_recorded_frames_and_a_recording_port_with_no_twin() {
     }
     let dir = std::env::temp_dir().join(format!("marineblue-it-{}-hw", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let frames = dir.join("frames");
-    std::fs::create_dir_all(&frames).unwrap();
+    std::fs::create_dir_all(&dir).unwrap();
     // The game: the person plays e4 and then a quiet developing move; the
     // robot's replies are what the default robot engine answers.
     let mut pos = Chess::default();
@@ -55,27 +54,11 @@ fn a_game_on_recorded_frames_and_a_recording_port_with_no_twin() {
     // stable reading), the safety look before the arm moves, the robot's
     // move (the verification's two readings, and spares the next turn
     // reads as "no change yet").
-    let fen = |p: &Chess| Fen::from_position(p, EnPassantMode::Legal).to_string();
-    let sequence = [0, 0, 0, 1, 1, 1, 1, 2, 2, 2, 3, 3, 3, 3];
-    let rendered: Vec<std::path::PathBuf> = (0..4)
-        .map(|k| {
-            let p = dir.join(format!("position-{k}.png"));
-            let r = marineblue(&[
-                "render",
-                "--fen",
-                &fen(&positions[k]),
-                "--seed",
-                &(k + 2).to_string(),
-                "--out",
-                p.to_str().unwrap(),
-            ]);
-            assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
-            p
-        })
-        .collect();
-    for (i, k) in sequence.iter().enumerate() {
-        std::fs::copy(&rendered[*k], frames.join(format!("{i:03}.png"))).unwrap();
-    }
+    let frames = recorded_frames(
+        &dir,
+        &positions,
+        &[0, 0, 0, 1, 1, 1, 1, 2, 2, 2, 3, 3, 3, 3],
+    );
     // Calibrations as a user makes them: vision from a frame of the start
     // position through the camera source, the robot's by its procedure.
     let start = dir.join("start.png");

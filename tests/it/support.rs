@@ -70,3 +70,44 @@ pub fn graphics_adapter() -> bool {
         }
     }
 }
+
+/// Frames of these positions rendered by `marineblue render` (another
+/// process), copied into `dir/frames/` in the order `sequence` gives (as
+/// a camera would deliver them); returns that folder.
+pub fn recorded_frames(
+    dir: &std::path::Path,
+    positions: &[shakmaty::Chess],
+    sequence: &[usize],
+) -> PathBuf {
+    let frames = dir.join("frames");
+    let _ = std::fs::remove_dir_all(&frames);
+    std::fs::create_dir_all(&frames).unwrap();
+    let rendered: Vec<PathBuf> = positions
+        .iter()
+        .enumerate()
+        .map(|(k, p)| {
+            let fen =
+                shakmaty::fen::Fen::from_position(p, shakmaty::EnPassantMode::Legal).to_string();
+            let out = dir.join(format!("position-{k}.png"));
+            let r = std::process::Command::new(env!("CARGO_BIN_EXE_marineblue"))
+                .args([
+                    "render",
+                    "--fen",
+                    &fen,
+                    "--seed",
+                    &(k + 2).to_string(),
+                    "--out",
+                ])
+                .arg(&out)
+                .current_dir(repo_path(""))
+                .output()
+                .unwrap();
+            assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+            out
+        })
+        .collect();
+    for (i, k) in sequence.iter().enumerate() {
+        std::fs::copy(&rendered[*k], frames.join(format!("{i:03}.png"))).unwrap();
+    }
+    frames
+}
