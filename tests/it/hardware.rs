@@ -303,3 +303,95 @@ fn robot_calibration_at_a_real_arm_from_measured_figures() {
         assert!(err.contains("corner"), "{err}");
     }
 }
+
+/// Serves `body` with `status` to every request on a free loopback port
+/// (a phone webcam app's snapshot URL); `silent` accepts and never answers.
+fn snapshot_server(status: &'static str, body: Vec<u8>, silent: bool) -> u16 {
+    use std::io::{Read, Write};
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = listener.local_addr().unwrap().port();
+    std::thread::spawn(move || {
+        let mut held = Vec::new();
+        for mut s in listener.incoming().map_while(Result::ok).take(20) {
+            // Read the whole request (closing with unread bytes resets the line).
+            let mut req = Vec::new();
+            let mut buf = [0u8; 512];
+            while !req.windows(4).any(|w| w == b"\r\n\r\n") {
+                match s.read(&mut buf) {
+                    Ok(0) | Err(_) => break,
+                    Ok(n) => req.extend_from_slice(&buf[..n]),
+                }
+            }
+            if silent {
+                held.push(s);
+                continue;
+            }
+            let _ = write!(
+                s,
+                "HTTP/1.0 {status}\r\nContent-Type: image/png\r\nContent-Length: {}\r\n\r\n",
+                body.len()
+            );
+            let _ = s.write_all(&body);
+        }
+    });
+    port
+}
+
+/// An HTTP snapshot camera: one GET per frame; vision calibrates from it;
+/// a 404 and a server that never answers are clear errors in bounded time.
+#[test]
+fn an_http_snapshot_camera_feeds_vision() {
+    if !graphics_adapter() {
+        return;
+    }
+    let dir = std::env::temp_dir().join(format!("marineblue-it-{}-http", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let start = dir.join("start.png");
+    let r = marineblue(&["render", "--out", start.to_str().unwrap()]);
+    assert!(r.status.success());
+    let port = snapshot_server("200 OK", std::fs::read(&start).unwrap(), false);
+    let cal = dir.join("vision.toml");
+    let url = format!("http://127.0.0.1:{port}/?action=snapshot");
+    let r = marineblue(&[
+        "calibrate",
+        "vision",
+        "--camera",
+        &url,
+        "--out",
+        cal.to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    marineblue::vision::calibration::VisionCalibration::load(&cal).expect("a calibration");
+
+    let port = snapshot_server("404 Not Found", b"no".to_vec(), false);
+    let r = marineblue(&[
+        "calibrate",
+        "vision",
+        "--camera",
+        &format!("http://127.0.0.1:{port}/x"),
+    ]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        !r.status.success() && err.contains("404") && err.contains(&port.to_string()),
+        "{err}"
+    );
+
+    let port = snapshot_server("200 OK", Vec::new(), true);
+    let t0 = std::time::Instant::now();
+    let r = marineblue(&[
+        "calibrate",
+        "vision",
+        "--camera",
+        &format!("http://127.0.0.1:{port}/x"),
+    ]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        !r.status.success() && err.contains("no whole answer"),
+        "{err}"
+    );
+    assert!(
+        t0.elapsed() < std::time::Duration::from_secs(15),
+        "{:?}",
+        t0.elapsed()
+    );
+}
