@@ -97,6 +97,13 @@ fn unseen_lichess_games_replay_in_the_twin() {
 fn replay_every_game(file: &str) {
     let text = std::fs::read_to_string(repo_path(file)).unwrap();
     let games = marineblue::pgn::parse(&text).unwrap();
+    // Each file's games get their own folders (both tests run at once).
+    let stem = std::path::Path::new(file)
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("pgn")
+        .to_string();
+    let stem = &stem;
     let scene = default_scene();
     if !graphics_adapter() {
         return;
@@ -115,7 +122,7 @@ fn replay_every_game(file: &str) {
                         .map(|i| {
                             let g = &games[i];
                             let out = std::env::temp_dir().join(format!(
-                                "marineblue-it-{}-replay-{}",
+                                "marineblue-it-{}-replay-{stem}-{}",
                                 std::process::id(),
                                 i + 1
                             ));
