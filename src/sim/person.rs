@@ -176,13 +176,7 @@ impl SimPerson {
                     u8::from(sq.file()),
                     u8::from(sq.rank()),
                 );
-                world.hand.push(HandJob::Transfer {
-                    piece,
-                    to_mm: c,
-                    scatter: true,
-                });
-                world.hand.push(HandJob::Rest);
-                world.hand.push(HandJob::Wait { seconds: 1.0 });
+                set_down(world, piece, c, 1.0);
                 self.log.push(format!(
                     "ply {ply}: picked up the piece on {sq} and put it back"
                 ));
@@ -205,13 +199,7 @@ impl SimPerson {
     pub fn redo(&mut self, world: &mut World) {
         self.log.push("heard: redo your move".into());
         if let Some((piece, home, mv)) = self.illegal.take() {
-            world.hand.push(HandJob::Transfer {
-                piece,
-                to_mm: home,
-                scatter: true,
-            });
-            world.hand.push(HandJob::Rest);
-            world.hand.push(HandJob::Wait { seconds: 0.5 });
+            set_down(world, piece, home, 0.5);
             let ply = self.moves.len() + 1;
             if let Err(e) = self.make(world, mv, ply) {
                 self.log.push(format!("cannot redo: {e}"));
@@ -312,6 +300,17 @@ impl SimPerson {
             }
         }
     }
+}
+
+/// The hand takes `piece` to `to_mm`, withdraws and waits `pause_s`.
+fn set_down(world: &mut World, piece: usize, to_mm: [f64; 2], pause_s: f64) {
+    world.hand.push(HandJob::Transfer {
+        piece,
+        to_mm,
+        scatter: true,
+    });
+    world.hand.push(HandJob::Rest);
+    world.hand.push(HandJob::Wait { seconds: pause_s });
 }
 
 /// Starts an illegal move: one of the side to move's pieces to an empty

@@ -363,13 +363,16 @@ fn an_http_snapshot_camera_feeds_vision() {
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     marineblue::vision::calibration::VisionCalibration::load(&cal).expect("a calibration");
 
+    let calibrate_from = |port: u16| {
+        marineblue(&[
+            "calibrate",
+            "vision",
+            "--camera",
+            &format!("http://127.0.0.1:{port}/x"),
+        ])
+    };
     let port = snapshot_server("404 Not Found", b"no".to_vec(), false);
-    let r = marineblue(&[
-        "calibrate",
-        "vision",
-        "--camera",
-        &format!("http://127.0.0.1:{port}/x"),
-    ]);
+    let r = calibrate_from(port);
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(
         !r.status.success() && err.contains("404") && err.contains(&port.to_string()),
@@ -378,12 +381,7 @@ fn an_http_snapshot_camera_feeds_vision() {
 
     let port = snapshot_server("200 OK", Vec::new(), true);
     let t0 = std::time::Instant::now();
-    let r = marineblue(&[
-        "calibrate",
-        "vision",
-        "--camera",
-        &format!("http://127.0.0.1:{port}/x"),
-    ]);
+    let r = calibrate_from(port);
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(
         !r.status.success() && err.contains("no whole answer"),
