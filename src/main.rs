@@ -58,6 +58,12 @@ enum Command {
         robot: Option<PathBuf>,
         #[arg(long, default_value_t = 200)]
         max_plies: usize,
+        /// Remind the opponent after this many seconds with no move.
+        #[arg(long, default_value_t = marineblue::game::PATIENCE_S, value_parser = parse_seconds)]
+        patience: f64,
+        /// Adjourn the game when the opponent has not moved in this many seconds.
+        #[arg(long, default_value_t = 600.0, value_parser = parse_seconds)]
+        opponent_timeout: f64,
         #[arg(long, default_value = "out")]
         out: PathBuf,
         /// Store every frame the camera took under OUT/frames/.
@@ -382,6 +388,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             vision,
             robot,
             max_plies,
+            patience,
+            opponent_timeout,
             out,
             frames,
             resume,
@@ -441,7 +449,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 out: out.clone(),
                 save_frames: frames,
                 opponent_name: String::new(),
-                opponent_timeout_s: 600.0,
+                opponent_timeout_s: opponent_timeout,
+                patience_s: patience,
                 replay: None,
                 resume,
                 bump,
@@ -515,6 +524,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 save_frames: frames,
                 opponent_name: String::new(),
                 opponent_timeout_s: 600.0,
+                patience_s: marineblue::game::PATIENCE_S,
                 replay: Some((g.start.clone(), g.moves.clone(), g.result.clone())),
                 resume: None,
                 bump: None,
@@ -1284,6 +1294,14 @@ fn print_report(report: &marineblue::game::Report, out: &Path, json: bool) -> an
         }
     }
     Ok(())
+}
+
+/// A duration in seconds: finite, 1 s to a day.
+fn parse_seconds(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(x) if x.is_finite() && (1.0..=86_400.0).contains(&x) => Ok(x),
+        _ => Err(format!("{s:?}: expected seconds, 1 to 86400")),
+    }
 }
 
 fn parse_bump(s: &str) -> Result<(usize, [f64; 2]), String> {

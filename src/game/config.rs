@@ -72,6 +72,8 @@ pub struct GameConfig {
     /// How long the loop waits for the opponent's move before it gives up
     /// (a fault; the game is adjourned, not lost), seconds of table time.
     pub opponent_timeout_s: f64,
+    /// After this long with no change the opponent is reminded, seconds.
+    pub patience_s: f64,
     /// Twin only (read where the twin's table is built, never by the loop):
     /// after the robot's move at this ply, the piece it placed is pushed by (dx, dy) mm.
     pub bump: Option<(usize, [f64; 2])>,
@@ -102,6 +104,7 @@ impl GameConfig {
             save_frames: false,
             opponent_name: "opponent".into(),
             opponent_timeout_s: 600.0,
+            patience_s: super::PATIENCE_S,
             replay: None,
             resume: None,
             bump: None,

@@ -17,7 +17,8 @@ use crate::vision::{Reading, Vision, VisionError};
 /// An illegal reading must stand this long before the loop says "redo your
 /// move" (castling's two touches, a piece put down and picked up again).
 pub const ILLEGAL_PATIENCE_S: f64 = 3.0;
-/// After this long with no change the opponent is reminded, seconds.
+/// After this long with no change the opponent is reminded, seconds
+/// (the default of `GameConfig::patience_s`, `--patience`).
 pub const PATIENCE_S: f64 = 60.0;
 /// How long the opponent has to say which piece a pawn becomes, seconds.
 pub const PROMOTION_TIMEOUT_S: f64 = 30.0;
@@ -117,7 +118,7 @@ impl Game {
     /// stable legal change shows their move. An illegal change that stays
     /// [`ILLEGAL_PATIENCE_S`] gets "redo your move" (the state unchanged;
     /// the loop then accepts the position before or a legal successor);
-    /// no change gets a reminder every [`PATIENCE_S`]; a promotion gets
+    /// no change gets a reminder every `patience_s`; a promotion gets
     /// "which piece?". `None` on a fault that ends the game: no move within
     /// the opponent timeout, or no camera.
     pub(super) fn opponent_ply(&mut self, ply: usize) -> Option<PlyRecord> {
@@ -187,7 +188,7 @@ impl Game {
                 );
                 return None;
             }
-            if now - reminded >= PATIENCE_S {
+            if now - reminded >= self.cfg.patience_s {
                 reminded = now;
                 self.lp.table.remind(now - t0);
             }

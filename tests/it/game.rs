@@ -750,6 +750,17 @@ fn play_with_person(
     plies: usize,
     adjust: impl FnOnce(&mut marineblue::sim::person::PersonPlan),
 ) -> marineblue::game::Report {
+    play_with_person_and(name, human, plies, adjust, |_| {})
+}
+
+/// As [`play_with_person`], with the game's settings adjusted too.
+fn play_with_person_and(
+    name: &str,
+    human: &str,
+    plies: usize,
+    adjust: impl FnOnce(&mut marineblue::sim::person::PersonPlan),
+    settings: impl FnOnce(&mut marineblue::game::GameConfig),
+) -> marineblue::game::Report {
     let scene = default_scene();
     let mut cfg = marineblue::game::GameConfig::new(
         scene.clone(),
@@ -757,6 +768,7 @@ fn play_with_person(
     );
     cfg.human = human.parse().unwrap();
     cfg.max_plies = plies;
+    settings(&mut cfg);
     let mut table = marineblue::rig::twin_table(&cfg).unwrap();
     let person = table.person.as_mut().expect("a person");
     adjust(&mut person.plan);
@@ -832,4 +844,31 @@ fn a_piece_picked_up_and_put_back_is_not_a_move() {
     assert_eq!(r.unrecovered_faults, 0, "{:?}", r.faults);
     assert_eq!(r.vision_mismatches, 0);
     assert_eq!(r.moves[2].uci, r.moves[2].detected_uci.clone().unwrap());
+}
+
+/// An opponent who does not move within the opponent timeout: the game is
+/// adjourned (`*`, a fault naming the wait), not lost.
+#[test]
+fn an_absent_opponent_adjourns_the_game() {
+    if !graphics_adapter() {
+        return;
+    }
+    let r = play_with_person_and(
+        "absent",
+        "engine:builtin:depth=2",
+        4,
+        |p| p.long_think = Some((3, 40.0)),
+        |c| {
+            c.opponent_timeout_s = 15.0;
+            c.patience_s = 5.0;
+        },
+    );
+    assert_eq!(r.plies, 2, "{:?}", r.faults);
+    assert_eq!(r.result, "*");
+    let f = r.faults.last().expect("a fault");
+    assert_eq!(f.kind, "opponent");
+    assert!(
+        f.message.contains("no move seen in 15 s") && f.message.contains("adjourned"),
+        "{f:?}"
+    );
 }
