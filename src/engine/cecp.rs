@@ -102,20 +102,11 @@ fn recv_kicking<T: Transport>(
         }
         match io.recv(Duration::from_millis(200), waiting_for) {
             Ok(l) => return Ok(l),
-            Err(EngineError::Timeout {
-                name, waiting_for, ..
-            }) => {
-                if std::time::Instant::now() >= deadline {
-                    return Err(EngineError::Timeout {
-                        name,
-                        waiting_for,
-                        seconds: HANDSHAKE_TIMEOUT.as_secs_f64(),
-                    });
-                }
+            Err(EngineError::Timeout { .. }) if std::time::Instant::now() < deadline => {
                 *pings += 1;
                 io.send(&format!("ping {pings}"))?;
             }
-            Err(e) => return Err(e),
+            Err(e) => return Err(e.after(HANDSHAKE_TIMEOUT.as_secs_f64())),
         }
     }
 }
@@ -215,16 +206,7 @@ impl<T: Transport> Engine for CecpEngine<T> {
                     self.io.send(&format!("ping {pings}"))?;
                     continue;
                 }
-                Err(EngineError::Timeout {
-                    name, waiting_for, ..
-                }) => {
-                    return Err(EngineError::Timeout {
-                        name,
-                        waiting_for,
-                        seconds: timeout.as_secs_f64(),
-                    })
-                }
-                Err(e) => return Err(e),
+                Err(e) => return Err(e.after(timeout.as_secs_f64())),
             };
             if std::time::Instant::now() >= deadline {
                 return Err(EngineError::Timeout {

@@ -117,6 +117,23 @@ pub enum EngineError {
     Spec { spec: String, reason: String },
 }
 
+impl EngineError {
+    /// A timeout reported with the whole wait it ended (`seconds`), not the
+    /// last read's; any other error unchanged.
+    pub fn after(self, seconds: f64) -> EngineError {
+        match self {
+            EngineError::Timeout {
+                name, waiting_for, ..
+            } => EngineError::Timeout {
+                name,
+                waiting_for,
+                seconds,
+            },
+            other => other,
+        }
+    }
+}
+
 /// A chess engine.
 pub trait Engine {
     fn name(&self) -> String;

@@ -328,16 +328,7 @@ impl<T: Transport> Engine for UciEngine<T> {
                     deadline = std::time::Instant::now() + STOP_GRACE;
                     continue;
                 }
-                Err(EngineError::Timeout {
-                    name, waiting_for, ..
-                }) => {
-                    return Err(EngineError::Timeout {
-                        name,
-                        waiting_for,
-                        seconds: t0.elapsed().as_secs_f64(),
-                    })
-                }
-                Err(e) => return Err(e),
+                Err(e) => return Err(e.after(t0.elapsed().as_secs_f64())),
             };
             let words: Vec<&str> = l.split_whitespace().collect();
             match words.first() {
