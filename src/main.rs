@@ -41,13 +41,14 @@ enum Command {
         /// The simulated person: engine:SPEC, random or pgn:FILE[#N] (same as --opponent sim:SPEC).
         #[arg(long, conflicts_with = "opponent")]
         human: Option<String>,
-        /// sim:HUMAN_SPEC (the twin's person; default sim:engine:builtin:depth=2) or person (at the terminal).
+        /// sim:HUMAN_SPEC (the twin's person; default sim:engine:builtin:depth=2), person (at the
+        /// terminal) or http://HOST:PORT/api/person (a served twin's person, told over HTTP).
         #[arg(long)]
         opponent: Option<String>,
         /// twin (default), file:PATH, dir:PATH or http://HOST:PORT/PATH.
         #[arg(long, default_value = "twin")]
         camera: String,
-        /// twin (default), serial:PATH[:PROTOCOL][:BAUD], record:FILE or print.
+        /// twin (default), serial:PATH[:line|ssc32|maestro|FILE.toml][:BAUD], record:FILE or print.
         #[arg(long, default_value = "twin")]
         port: String,
         /// A vision calibration (needed off the twin; in the twin, instead of calibrating there).
@@ -185,7 +186,8 @@ enum Command {
         script: PathBuf,
         #[arg(long, default_value = "lpt")]
         dialect: String,
-        /// sim (the twin), print (the native-command stream) or serial:PORT.
+        /// sim (the twin), print (the native-command stream), record:FILE or
+        /// serial:PATH[:line|ssc32|maestro|FILE.toml][:BAUD] (a real controller).
         #[arg(long, default_value = "sim")]
         driver: String,
         #[arg(long, default_value = marineblue::scene::DEFAULT_SCENE_PATH)]
@@ -193,6 +195,11 @@ enum Command {
         /// Refuse targets beyond minpos/maxpos (error 102) instead of clamping.
         #[arg(long)]
         strict: bool,
+    },
+    /// The twin as its own process (software-in-the-loop).
+    Twin {
+        #[command(subcommand)]
+        command: TwinCommand,
     },
     /// Scene files.
     Scene {
@@ -263,6 +270,42 @@ enum Command {
         scene: PathBuf,
         #[arg(long)]
         json: bool,
+    },
+}
+
+#[derive(Subcommand)]
+enum TwinCommand {
+    /// Serve the twin: a pseudo-terminal that behaves as a real servo
+    /// controller, camera snapshots over HTTP, and the simulated person at
+    /// the board. Prints "port: /dev/pts/N", "camera: http://…" and
+    /// "person: http://…" first; runs until killed or its game is over.
+    Serve {
+        #[arg(long, default_value = marineblue::scene::DEFAULT_SCENE_PATH)]
+        scene: PathBuf,
+        #[arg(long)]
+        seed: Option<u64>,
+        /// The controller the pseudo-terminal behaves as: ssc32, maestro or line.
+        #[arg(long)]
+        protocol: String,
+        /// A controller file: the wiring of the servos to the channels
+        /// (default: servos 1–5 on channels 0–4, 0.5 µs per unit).
+        #[arg(long)]
+        controller: Option<PathBuf>,
+        /// The controller's baud rate (a host at another rate gets garbage).
+        #[arg(long)]
+        baud: Option<u32>,
+        /// Where the camera (and the person) listen: 127.0.0.1:PORT (0: any free port).
+        #[arg(long, default_value = "127.0.0.1:0")]
+        http: std::net::SocketAddr,
+        /// Sim seconds per wall second (lockstep, like PX4_SIM_SPEED_FACTOR).
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
+        /// The person at the twin's board: sim:HUMAN_SPEC (default sim:engine:builtin:depth=2).
+        #[arg(long, default_value = "sim:engine:builtin:depth=2")]
+        opponent: String,
+        /// The robot's colour (the person plays the other): white or black.
+        #[arg(long, default_value = "black")]
+        robot_color: String,
     },
 }
 
@@ -431,12 +474,19 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 (None, None) => "sim:engine:builtin:depth=2".into(),
             };
             let (human, person) = match opponent.strip_prefix("sim:") {
-                Some(h) => (h.to_string(), false),
-                None if opponent == "person" => ("random".to_string(), true),
+                Some(h) => (h.to_string(), None),
+                None if opponent == "person" => ("random".to_string(), Some(opponent.clone())),
+                None if opponent.starts_with("http://") => {
+                    marineblue::hw::http::Url::parse(&opponent)
+                        .map_err(|e| anyhow::anyhow!("--opponent {e}"))?;
+                    ("random".to_string(), Some(opponent.clone()))
+                }
                 None if opponent == "gui" => anyhow::bail!(
                     "--opponent gui: a person playing through the page is `marineblue gui`"
                 ),
-                None => anyhow::bail!("--opponent {opponent:?}: expected sim:HUMAN_SPEC or person"),
+                None => anyhow::bail!(
+                    "--opponent {opponent:?}: expected sim:HUMAN_SPEC, person or http://HOST:PORT/api/person (the twin's person, as `twin serve` prints it)"
+                ),
             };
             let cfg = marineblue::game::GameConfig {
                 seed: seed.unwrap_or(scene.seed),
@@ -460,7 +510,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             };
             let twin = camera == marineblue::hw::camera::CameraSpec::Twin
                 && port == marineblue::hw::port::PortSpec::Twin
-                && !person;
+                && person.is_none();
             let report = if twin {
                 match (vision, robot) {
                     (None, None) => marineblue::rig::play_twin(&cfg)?,
@@ -823,6 +873,60 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             scene,
             strict,
         } => robix_command(script, dialect, driver, scene, strict),
+        Command::Twin {
+            command:
+                TwinCommand::Serve {
+                    scene,
+                    seed,
+                    protocol,
+                    controller,
+                    baud,
+                    http,
+                    speed,
+                    opponent,
+                    robot_color,
+                },
+        } => {
+            use marineblue::robot::wiring::{Protocol, Wiring};
+            let protocol: Protocol = protocol
+                .parse()
+                .map_err(|e| anyhow::anyhow!("--protocol {e}"))?;
+            let wiring = match &controller {
+                Some(f) => {
+                    let w = Wiring::load(f).map_err(anyhow::Error::msg)?;
+                    if w.protocol != protocol {
+                        anyhow::bail!(
+                            "--controller {}: the file is for {}, not --protocol {}",
+                            f.display(),
+                            w.protocol.name(),
+                            protocol.name()
+                        );
+                    }
+                    w
+                }
+                None => Wiring::standard(protocol),
+            };
+            if !http.ip().is_loopback() {
+                anyhow::bail!("--http {http}: the twin serves on 127.0.0.1 only");
+            }
+            let Some(person) = opponent.strip_prefix("sim:") else {
+                anyhow::bail!("--opponent {opponent:?}: the twin's person is sim:HUMAN_SPEC");
+            };
+            let scene_value = load_scene_for_a_game(&scene)?;
+            let cfg = marineblue::sim::serve::ServeConfig {
+                seed: seed.unwrap_or(scene_value.seed),
+                scene: scene_value,
+                protocol,
+                baud: baud.or(wiring.baud).unwrap_or(9600),
+                wiring,
+                http,
+                speed,
+                person: person.parse().map_err(anyhow::Error::msg)?,
+                robot_color: parse_color("--robot-color", &robot_color)?,
+            };
+            marineblue::sim::serve::run(cfg)?;
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Scene {
             command: SceneCommand::Check { path, json },
         } => {
@@ -1166,16 +1270,18 @@ fn real_table_game(
     mut cfg: marineblue::game::GameConfig,
     camera: &marineblue::hw::camera::CameraSpec,
     port: &marineblue::hw::port::PortSpec,
-    person: bool,
+    person: Option<String>,
     vision: Option<PathBuf>,
     robot: Option<PathBuf>,
 ) -> anyhow::Result<marineblue::game::Report> {
     use marineblue::hw::{camera::CameraSpec, port::PortSpec};
-    if *camera == CameraSpec::Twin || *port == PortSpec::Twin || !person {
+    let (CameraSpec::File(_) | CameraSpec::Dir(_) | CameraSpec::Http { .. } | CameraSpec::V4l2 { .. }, false, Some(person)) =
+        (camera, *port == PortSpec::Twin, person)
+    else {
         anyhow::bail!(
-            "a game off the twin needs a real camera (--camera file:|dir:|http://…), a real port (--port serial:…|record:FILE|print) and --opponent person; the twin's person cannot sit at a real board"
+            "a game off the twin needs a real camera (--camera file:|dir:|http://…), a real port (--port serial:…|record:FILE|print) and --opponent person (or the served twin's http://…/api/person); the twin's in-process person cannot sit at a real board"
         );
-    }
+    };
     let (Some(vision), Some(robot)) = (vision, robot) else {
         anyhow::bail!(
             "a game off the twin needs --vision FILE and --robot FILE (from `calibrate vision --camera …` and `calibrate robot`)"
@@ -1188,10 +1294,18 @@ fn real_table_game(
             .open(Some(vision.resolution))
             .map_err(anyhow::Error::msg)?,
         port: port.open().map_err(anyhow::Error::msg)?,
-        opponent: Box::new(marineblue::hw::person::TerminalPerson::new()),
+        opponent: if person.starts_with("http://") {
+            Box::new(marineblue::hw::person::RemotePerson::new(&person).map_err(anyhow::Error::msg)?)
+        } else {
+            Box::new(marineblue::hw::person::TerminalPerson::new())
+        },
         clock: Box::new(marineblue::hw::WallClock::default()),
     };
-    cfg.opponent_name = "person".into();
+    cfg.opponent_name = if person.starts_with("http://") {
+        format!("the twin's person at {person}")
+    } else {
+        "person".into()
+    };
     Ok(marineblue::game::play_on(
         &cfg,
         Box::new(table),

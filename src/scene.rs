@@ -1105,7 +1105,7 @@ impl Validator {
     }
 }
 
-fn path_string(p: &serde_path_to_error::Path) -> Option<String> {
+pub(crate) fn path_string(p: &serde_path_to_error::Path) -> Option<String> {
     let mut s = String::new();
     for seg in p.iter() {
         match seg {
@@ -1129,7 +1129,7 @@ fn path_string(p: &serde_path_to_error::Path) -> Option<String> {
 }
 
 /// Best-effort line of the last key of a dotted field path in a TOML text.
-fn find_key_line(text: &str, field: &str) -> Option<usize> {
+pub(crate) fn find_key_line(text: &str, field: &str) -> Option<usize> {
     let key = field.rsplit('.').next()?.split('[').next()?;
     text.lines()
         .position(|l| {

@@ -12,8 +12,7 @@
 //! Every frame must have the calibration's resolution; every read is
 //! bounded (size, time) and a failure names the source.
 
-use std::io::{Read, Write};
-use std::net::TcpStream;
+use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -55,26 +54,12 @@ impl std::str::FromStr for CameraSpec {
         if let Some(p) = s.strip_prefix("dir:") {
             return Ok(CameraSpec::Dir(p.into()));
         }
-        if let Some(rest) = s.strip_prefix("http://") {
-            let (authority, path) = match rest.find('/') {
-                Some(i) => (&rest[..i], &rest[i..]),
-                None => (rest, "/"),
-            };
-            let (host, port) = match authority.rsplit_once(':') {
-                Some((h, p)) => (
-                    h,
-                    p.parse::<u16>()
-                        .map_err(|_| format!("--camera {s:?}: port {p:?} is not a number"))?,
-                ),
-                None => (authority, 80),
-            };
-            if host.is_empty() || path.chars().any(char::is_control) {
-                return Err(format!("--camera {s:?}: expected http://HOST:PORT/PATH"));
-            }
+        if s.starts_with("http://") {
+            let u = super::http::Url::parse(s).map_err(|e| format!("--camera {e}"))?;
             return Ok(CameraSpec::Http {
-                host: host.to_string(),
-                port,
-                path: path.to_string(),
+                host: u.host,
+                port: u.port,
+                path: u.path,
             });
         }
         if let Some(rest) = s.strip_prefix("v4l2:") {
@@ -257,71 +242,24 @@ pub struct HttpCamera {
 }
 
 impl HttpCamera {
-    fn url(&self) -> String {
-        format!("http://{}:{}{}", self.host, self.port, self.path)
+    fn url(&self) -> super::http::Url {
+        super::http::Url {
+            host: self.host.clone(),
+            port: self.port,
+            path: self.path.clone(),
+        }
     }
 
     fn get(&self) -> Result<Vec<u8>, String> {
-        use std::net::ToSocketAddrs;
-        let url = self.url();
-        let deadline = std::time::Instant::now() + HTTP_TIMEOUT;
-        let addr = (self.host.as_str(), self.port)
-            .to_socket_addrs()
-            .map_err(|e| format!("{url}: {e}"))?
-            .next()
-            .ok_or_else(|| format!("{url}: no address"))?;
-        let mut s = TcpStream::connect_timeout(&addr, HTTP_TIMEOUT)
-            .map_err(|e| format!("{url}: cannot connect: {e}"))?;
-        write!(
-            s,
-            "GET {} HTTP/1.0\r\nHost: {}:{}\r\nAccept: image/png, image/jpeg\r\nConnection: close\r\n\r\n",
-            self.path, self.host, self.port
-        )
-        .map_err(|e| format!("{url}: {e}"))?;
-        let mut bytes = Vec::new();
-        let mut chunk = [0u8; 16 * 1024];
-        loop {
-            let left = deadline.saturating_duration_since(std::time::Instant::now());
-            if left.is_zero() {
-                return Err(format!(
-                    "{url}: no whole answer within {} s",
-                    HTTP_TIMEOUT.as_secs()
-                ));
-            }
-            s.set_read_timeout(Some(left))
-                .map_err(|e| format!("{url}: {e}"))?;
-            match s.read(&mut chunk) {
-                Ok(0) => break,
-                Ok(n) => bytes.extend_from_slice(&chunk[..n]),
-                Err(e)
-                    if matches!(
-                        e.kind(),
-                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                    ) => {}
-                Err(e) => return Err(format!("{url}: {e}")),
-            }
-            if bytes.len() > MAX_IMAGE_BYTES + 64 * 1024 {
-                return Err(format!("{url}: answer larger than {MAX_IMAGE_BYTES} bytes"));
-            }
-        }
-        let end = bytes
-            .windows(4)
-            .position(|w| w == b"\r\n\r\n")
-            .ok_or_else(|| format!("{url}: not an HTTP answer"))?;
-        let head = String::from_utf8_lossy(&bytes[..end]).to_string();
-        let status = head.split_whitespace().nth(1).unwrap_or("");
-        if status != "200" {
-            let first = head.lines().next().unwrap_or("").to_string();
-            return Err(format!("{url}: {first}"));
-        }
-        Ok(bytes[end + 4..].to_vec())
+        self.url()
+            .request(None, "image/png, image/jpeg", HTTP_TIMEOUT, MAX_IMAGE_BYTES)
     }
 }
 
 impl FrameSource for HttpCamera {
     fn capture(&mut self, out: &mut RgbImage) -> Result<(), String> {
         let body = self.get()?;
-        *out = decode(&body, self.resolution, &self.url())?;
+        *out = decode(&body, self.resolution, &self.url().to_string())?;
         Ok(())
     }
 }

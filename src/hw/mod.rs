@@ -11,6 +11,7 @@
 
 pub mod bench;
 pub mod camera;
+pub mod http;
 pub mod person;
 pub mod port;
 #[cfg(feature = "v4l2")]

@@ -89,3 +89,70 @@ impl Opponent for TerminalPerson {
         self.say(&format!("I saw {san}."));
     }
 }
+
+/// The twin's person, told over HTTP (`--opponent http://HOST:PORT/api/person`,
+/// the address `twin serve` prints): what the loop would say aloud to a
+/// person at a real board goes to the twin's person instead, who hears it
+/// as the twin's own person does. A message that does not arrive is said
+/// on standard error and the game goes on (a person who did not hear).
+pub struct RemotePerson {
+    url: super::http::Url,
+    out: Box<dyn Write + Send>,
+}
+
+/// How long one message to the remote person may take.
+const REMOTE_TIMEOUT: Duration = Duration::from_secs(5);
+
+impl RemotePerson {
+    /// # Errors
+    /// Not an `http://` address.
+    pub fn new(url: &str) -> Result<RemotePerson, String> {
+        Ok(RemotePerson {
+            url: super::http::Url::parse(url).map_err(|e| format!("--opponent {e}"))?,
+            out: Box::new(std::io::stderr()),
+        })
+    }
+
+    fn tell(&mut self, message: serde_json::Value) -> Option<serde_json::Value> {
+        match self.url.request(
+            Some(&message.to_string()),
+            "application/json",
+            REMOTE_TIMEOUT,
+            64 * 1024,
+        ) {
+            Ok(body) => serde_json::from_slice(&body).ok(),
+            Err(e) => {
+                let _ = writeln!(self.out, "[to the person] not heard: {e}");
+                None
+            }
+        }
+    }
+}
+
+impl Opponent for RemotePerson {
+    fn your_turn(&mut self, robot_played: Option<&str>) {
+        let r = self.tell(serde_json::json!({ "say": "your-turn", "robot_played": robot_played }));
+        if let Some(e) = r.as_ref().and_then(|v| v["error"].as_str()) {
+            let _ = writeln!(self.out, "[the person] {e}");
+        }
+    }
+    fn redo_your_move(&mut self, why: &str) {
+        self.tell(serde_json::json!({ "say": "redo", "why": why }));
+    }
+    fn remind(&mut self, waited_s: f64) {
+        self.tell(serde_json::json!({ "say": "remind", "waited_s": waited_s }));
+    }
+    fn promotion(&mut self, square: Square, _timeout_s: f64) -> Option<Role> {
+        let r = self.tell(serde_json::json!({ "say": "promotion", "square": square.to_string() }))?;
+        match r["role"].as_str()? {
+            "q" => Some(Role::Queen),
+            "r" => Some(Role::Rook),
+            "b" => Some(Role::Bishop),
+            "n" => Some(Role::Knight),
+            _ => None,
+        }
+    }
+    fn move_seen(&mut self, san: &str) {
+        self.tell(serde_json::json!({ "say": "move-seen", "san": san }));
+    }
+}

@@ -1,8 +1,11 @@
 //! Controller ports for a real table (`--port SPEC`, `robix --driver SPEC`):
 //!
-//! - `serial:PATH[:PROTOCOL][:BAUD]` — the controller on a serial line;
-//!   PROTOCOL `line` (one native command per line, `ok` / `error` replies;
-//!   the default), BAUD default 9600;
+//! - `serial:PATH[:PROTOCOL|:FILE.toml][:BAUD]` — the controller on a serial
+//!   line: PROTOCOL `ssc32` (Lynxmotion SSC-32/32U), `maestro` (Pololu
+//!   Maestro) — both with the standard wiring of [`Wiring::standard`] — or
+//!   `line` (native Robix text, `ok` / `error` replies; the default); or a
+//!   controller file naming protocol, baud rate and wiring
+//!   (`controllers/*.toml`). BAUD overrides the file's; default 9600;
 //! - `record:FILE` — every native command written to FILE, one per line,
 //!   motion waits and pauses as comments (a dry run, or a test double);
 //! - `print` — the same on standard output.
@@ -11,7 +14,10 @@ use std::io::Write;
 use std::path::PathBuf;
 
 use crate::robot::driver::{DriverError, PrintDriver, ServoDriver};
-use crate::robot::serial::{SerialDriver, SerialSettings};
+use crate::robot::hosted::HostedDriver;
+use crate::robot::serial::{LineDriver, SerialSettings};
+pub use crate::robot::wiring::Protocol;
+use crate::robot::wiring::Wiring;
 
 /// Which port: parsed from `--port`.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -20,17 +26,13 @@ pub enum PortSpec {
     Serial {
         path: String,
         protocol: Protocol,
-        baud: u32,
+        /// Given in the spec (else the controller file's, else 9600).
+        baud: Option<u32>,
+        /// The controller file, if one was named.
+        wiring: Option<PathBuf>,
     },
     Record(PathBuf),
     Print,
-}
-
-/// The wire protocol on a serial port.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Protocol {
-    /// One native command per line, `ok` / `error CODE MESSAGE` back.
-    Line,
 }
 
 impl std::str::FromStr for PortSpec {
@@ -56,33 +58,31 @@ impl std::str::FromStr for PortSpec {
                 "{s:?}: serial: needs the port's path (e.g. serial:/dev/ttyUSB0)"
             ));
         }
-        let (mut protocol, mut baud) = (Protocol::Line, 9600u32);
+        let (mut protocol, mut baud, mut wiring) = (None::<Protocol>, None, None::<PathBuf>);
         for p in parts {
             if let Ok(b) = p.parse::<u32>() {
                 if !(300..=4_000_000).contains(&b) {
                     return Err(format!("{s:?}: baud rate {b} is not 300..4000000"));
                 }
-                baud = b;
-                continue;
+                baud = Some(b);
+            } else if p.ends_with(".toml") {
+                wiring = Some(PathBuf::from(p));
+            } else {
+                protocol = Some(p.parse::<Protocol>().map_err(|e| {
+                    format!("{s:?}: {e}, nor a controller file (FILE.toml) or a baud rate")
+                })?);
             }
-            protocol = match p {
-                "line" => Protocol::Line,
-                "ssc32" | "maestro" => {
-                    return Err(format!(
-                        "{s:?}: the {p} protocol is not built in this version (only line)"
-                    ))
-                }
-                other => {
-                    return Err(format!(
-                        "{s:?}: {other:?} is neither a protocol (line) nor a baud rate"
-                    ))
-                }
-            };
+        }
+        if protocol.is_some() && wiring.is_some() {
+            return Err(format!(
+                "{s:?}: give the protocol or a controller file (which names its protocol), not both"
+            ));
         }
         Ok(PortSpec::Serial {
             path: path.to_string(),
-            protocol,
+            protocol: protocol.unwrap_or(Protocol::Line),
             baud,
+            wiring,
         })
     }
 }
@@ -97,16 +97,34 @@ impl PortSpec {
             PortSpec::Twin => return Err("the twin's port is built with the twin".into()),
             PortSpec::Print => Box::new(PrintDriver),
             PortSpec::Record(f) => Box::new(RecordFile::create(f)?),
-            PortSpec::Serial { path, baud, .. } => Box::new(
-                SerialDriver::open(
-                    path,
-                    SerialSettings {
-                        baud: *baud,
-                        ..SerialSettings::default()
-                    },
-                )
-                .map_err(|e| e.to_string())?,
-            ),
+            PortSpec::Serial {
+                path,
+                protocol,
+                baud,
+                wiring,
+            } => {
+                let wiring = match wiring {
+                    Some(f) => Wiring::load(f)?,
+                    None => Wiring::standard(*protocol),
+                };
+                let baud = baud.or(wiring.baud).unwrap_or(9600);
+                match wiring.protocol {
+                    Protocol::Line => Box::new(
+                        LineDriver::open(
+                            path,
+                            SerialSettings {
+                                baud,
+                                ..SerialSettings::default()
+                            },
+                        )
+                        .and_then(LineDriver::hello)
+                        .map_err(|e| e.to_string())?,
+                    ),
+                    Protocol::Ssc32 | Protocol::Maestro => Box::new(
+                        HostedDriver::open(path, wiring, baud).map_err(|e| e.to_string())?,
+                    ),
+                }
+            }
         })
     }
 }
@@ -204,7 +222,8 @@ mod tests {
             Ok(PortSpec::Serial {
                 path: "/dev/ttyUSB0".into(),
                 protocol: Protocol::Line,
-                baud: 9600
+                baud: None,
+                wiring: None,
             })
         );
         assert_eq!(
@@ -212,13 +231,33 @@ mod tests {
             Ok(PortSpec::Serial {
                 path: "/dev/pts/3".into(),
                 protocol: Protocol::Line,
-                baud: 115200
+                baud: Some(115200),
+                wiring: None,
+            })
+        );
+        assert_eq!(
+            "serial:/dev/ttyUSB0:ssc32:115200".parse::<PortSpec>(),
+            Ok(PortSpec::Serial {
+                path: "/dev/ttyUSB0".into(),
+                protocol: Protocol::Ssc32,
+                baud: Some(115200),
+                wiring: None,
+            })
+        );
+        assert_eq!(
+            "serial:/dev/ttyACM0:controllers/maestro.toml".parse::<PortSpec>(),
+            Ok(PortSpec::Serial {
+                path: "/dev/ttyACM0".into(),
+                protocol: Protocol::Line,
+                baud: None,
+                wiring: Some("controllers/maestro.toml".into()),
             })
         );
         for bad in [
             "serial:",
             "serial:/dev/x:9",
-            "serial:/dev/x:ssc32",
+            "serial:/dev/x:rs485",
+            "serial:/dev/x:ssc32:c.toml",
             "usb",
             "serial:/dev/x:fast",
         ] {

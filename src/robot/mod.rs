@@ -6,9 +6,15 @@
 pub mod calibration;
 pub mod command;
 pub mod driver;
+pub mod hosted;
 pub mod kinematics;
+pub mod link;
+pub mod motion;
+pub mod maestro;
 pub mod nominal;
 pub mod planner;
 pub mod robix;
 pub mod serial;
+pub mod ssc32;
+pub mod wiring;
 pub mod telemetry;

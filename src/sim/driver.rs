@@ -7,7 +7,8 @@
 use super::controller::Target;
 use super::World;
 use crate::robot::driver::{DriverError, ServoDriver};
-use crate::robot::robix::parser::{self, Command, Limit, MoveOp, Param, Pos, Power, Servos};
+use crate::robot::motion::{self, ChannelParams, Resolved};
+use crate::robot::robix::parser;
 use crate::robot::robix::Dialect;
 
 /// Longest a `wait` for motion may take before it is a fault, seconds of sim time.
@@ -37,18 +38,6 @@ impl<'w> SimDriver<'w> {
             f(self.world);
         }
     }
-
-    fn channels(&self, servos: &Servos) -> Vec<usize> {
-        let n = self.world.arm.controller.channel_count();
-        match servos {
-            Servos::All => (0..n).collect(),
-            Servos::List(v) => v
-                .iter()
-                .map(|s| *s as usize - 1)
-                .filter(|c| *c < n)
-                .collect(),
-        }
-    }
 }
 
 impl ServoDriver for SimDriver<'_> {
@@ -58,98 +47,29 @@ impl ServoDriver for SimDriver<'_> {
             message: e.to_string(),
         })?;
         let bx = &mut self.world.arm.controller;
-        match cmd {
-            Command::Move { jump, groups } => {
-                let mut targets = Vec::new();
-                for g in &groups {
-                    for ch in self.channels(&g.servos) {
-                        let bx = &self.world.arm.controller;
-                        let Some(p) = bx.params(ch) else { continue };
-                        let units = match g.op {
-                            MoveOp::To(Pos::Units(u)) => u as f64,
-                            MoveOp::To(Pos::Minpos) => p.minpos,
-                            MoveOp::To(Pos::Maxpos) => p.maxpos,
-                            MoveOp::To(Pos::Initpos) => p.initpos,
-                            MoveOp::By(d) => bx.target(ch) + d as f64,
-                        };
-                        targets.push(Target { channel: ch, units });
-                    }
-                }
-                let bx = &mut self.world.arm.controller;
-                if jump {
-                    bx.jump(&targets);
-                } else {
-                    bx.start_move(&targets);
-                }
+        let mut params: Vec<ChannelParams> = (0..bx.channel_count())
+            .filter_map(|ch| bx.params(ch).copied())
+            .collect();
+        let resolved = motion::resolve(&cmd, &mut params, |ch| Some(bx.target(ch))).map_err(
+            |message| DriverError::Refused {
+                command: native.to_string(),
+                message,
+            },
+        )?;
+        for (ch, p) in params.into_iter().enumerate() {
+            if let Some(q) = bx.params_mut(ch) {
+                *q = p;
             }
-            Command::Param {
-                param,
-                servos,
-                value,
-            } => {
-                for ch in self.channels(&servos) {
-                    if let Some(p) = self.world.arm.controller.params_mut(ch) {
-                        let v = value as f64;
-                        match param {
-                            Param::Maxspd => p.maxspd = v,
-                            Param::Accel => p.accel = v,
-                            Param::Decel => p.decel = v,
-                            Param::Accdec => {
-                                p.accel = v;
-                                p.decel = v;
-                            }
-                        }
-                    }
-                }
-            }
-            Command::Limit {
-                limit,
-                servos,
-                value,
-            } => {
-                for ch in self.channels(&servos) {
-                    if let Some(p) = self.world.arm.controller.params_mut(ch) {
-                        match limit {
-                            Limit::Minpos => p.minpos = value.map_or(-1400.0, f64::from),
-                            Limit::Maxpos => p.maxpos = value.map_or(1400.0, f64::from),
-                            Limit::Initpos => p.initpos = value.map_or(0.0, f64::from),
-                            Limit::P0pos => p.p0pos = value.map_or(3000.0, f64::from),
-                        }
-                    }
-                }
-            }
-            Command::Invert { servos, on } => {
-                for ch in self.channels(&servos) {
-                    if let Some(p) = self.world.arm.controller.params_mut(ch) {
-                        p.inverted = on;
-                    }
-                }
-            }
-            Command::Power { servos, power } => {
-                for ch in self.channels(&servos) {
-                    if let Some(p) = self.world.arm.controller.params_mut(ch) {
-                        p.powered = !matches!(power, Power::Off);
-                    }
-                }
-            }
-            Command::Restart => {
-                let targets: Vec<Target> = (0..bx.channel_count())
-                    .filter_map(|ch| {
-                        bx.params(ch).map(|p| Target {
-                            channel: ch,
-                            units: p.initpos,
-                        })
-                    })
-                    .collect();
+        }
+        if let Resolved::Move { jump, targets } = resolved {
+            let targets: Vec<Target> = targets
+                .into_iter()
+                .map(|(channel, units)| Target { channel, units })
+                .collect();
+            if jump {
                 bx.jump(&targets);
-            }
-            // No auxiliary outputs are wired in the twin; `forget` has no effect.
-            Command::Output { .. } | Command::Forget => {}
-            Command::Wait { .. } | Command::MacroDef { .. } | Command::Call { .. } => {
-                return Err(DriverError::Refused {
-                    command: native.to_string(),
-                    message: "not a native command".into(),
-                })
+            } else {
+                bx.start_move(&targets);
             }
         }
         Ok(())

@@ -240,6 +240,18 @@ impl SimPerson {
         Ok(())
     }
 
+    /// Looks at the board and books the robot's move if it shows one (the
+    /// person at a twin served over a real port, who is not told).
+    ///
+    /// # Errors
+    /// The board shows a change no legal robot move explains (yet).
+    pub fn look(&mut self, world: &World) -> Result<(), String> {
+        if self.pos.turn() == self.color {
+            return Ok(());
+        }
+        self.catch_up(world)
+    }
+
     /// Books the robot's move: the legal move from the remembered position
     /// that gives the board the person sees.
     fn catch_up(&mut self, world: &World) -> Result<(), String> {

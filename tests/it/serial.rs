@@ -7,7 +7,7 @@ use std::sync::{Arc, Mutex};
 
 use marineblue::robot::driver::{DriverError, ServoDriver};
 use marineblue::robot::robix::{Dialect, Interpreter};
-use marineblue::robot::serial::{SerialDriver, SerialSettings};
+use marineblue::robot::serial::{LineDriver, SerialSettings};
 
 /// A pty pair: the controller's end (master) and the port path (slave).
 fn pty() -> (File, File, String) {
@@ -83,7 +83,7 @@ fn settings() -> SerialSettings {
 fn native_commands_go_one_per_line_and_wait_is_a_sync() {
     let (master, _slave, path) = pty();
     let (seen, h) = controller(master, usize::MAX);
-    let mut d = SerialDriver::open(&path, settings()).unwrap();
+    let mut d = LineDriver::open(&path, settings()).unwrap();
     d.sleep = |_| {};
     Interpreter::new(Dialect::Lpt)
         .run("maxspd all 50\nmacro grip\nmove 5 to 400\npause 3\nend\nmove 1,2 to 100, 3 by -5\ngrip\n", &mut d)
@@ -106,14 +106,14 @@ fn native_commands_go_one_per_line_and_wait_is_a_sync() {
 fn a_refused_command_is_an_error() {
     let (master, _slave, path) = pty();
     let (_seen, _h) = controller(master, usize::MAX);
-    let mut d = SerialDriver::open(&path, settings()).unwrap();
+    let mut d = LineDriver::open(&path, settings()).unwrap();
     let e = d.send("refuse me").unwrap_err();
     assert!(matches!(e, DriverError::Refused { .. }), "{e}");
 }
 
 #[test]
 fn a_missing_port_is_named() {
-    let e = SerialDriver::open("/dev/marineblue-no-such-port", settings())
+    let e = LineDriver::open("/dev/marineblue-no-such-port", settings())
         .err()
         .expect("no such port");
     assert!(
@@ -126,7 +126,7 @@ fn a_missing_port_is_named() {
 fn a_controller_that_drops_out_mid_move_is_a_clear_error() {
     let (master, slave, path) = pty();
     let (_seen, h) = controller(master, 3);
-    let mut d = SerialDriver::open(&path, settings()).unwrap();
+    let mut d = LineDriver::open(&path, settings()).unwrap();
     d.sleep = |_| {};
     let e = Interpreter::new(Dialect::Lpt)
         .run(
@@ -179,7 +179,7 @@ fn a_trickling_or_garbage_peer_is_cut_off_at_the_reply_deadline() {
                 }));
             }
         });
-        let mut d = SerialDriver::open(&path, settings()).unwrap();
+        let mut d = LineDriver::open(&path, settings()).unwrap();
         let t0 = std::time::Instant::now();
         let e = d.send("move 1 to 10").unwrap_err();
         let took = t0.elapsed();
@@ -234,7 +234,7 @@ fn random_replies_never_panic() {
     });
     let mut s = settings();
     s.reply_timeout = std::time::Duration::from_millis(100);
-    let mut d = SerialDriver::open(&path, s).unwrap();
+    let mut d = LineDriver::open(&path, s).unwrap();
     let t0 = std::time::Instant::now();
     let (mut ok, mut refused, mut port) = (0, 0, 0);
     for i in 0..200 {
