@@ -372,8 +372,18 @@ impl MaestroBox {
             drive(world, &self.wiring.servo, ch, None);
             return;
         }
-        // The Maestro keeps a servo within 64..4080 µs; its defaults are far narrower.
-        let t = target.clamp(3968, 8000);
+        // The Maestro clamps each target to the channel's configured range:
+        // 992..2000 µs out of the box; the wired channels as the controller
+        // file says (the README: set them in the Maestro Control Center).
+        let (lo, hi) = self
+            .wiring
+            .servo
+            .iter()
+            .find(|w| w.channel == ch)
+            .map_or((3968, 8000), |w| {
+                ((w.min_us * 4.0).round() as u16, (w.max_us * 4.0).round() as u16)
+            });
+        let t = target.clamp(lo, hi);
         if c.target == 0 || (c.speed == 0 && c.accel == 0) {
             c.position = f64::from(t);
             c.velocity = 0.0;

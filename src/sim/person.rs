@@ -115,6 +115,11 @@ impl SimPerson {
         self.moves.len()
     }
 
+    /// The moves of the game the person knows of.
+    pub fn moves(&self) -> &[Move] {
+        &self.moves
+    }
+
     /// The position the person believes is on the board.
     pub fn position(&self) -> &Chess {
         &self.pos

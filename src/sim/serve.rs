@@ -177,13 +177,14 @@ fn baud_constant(baud: u32) -> Option<libc::speed_t> {
 }
 
 impl Pty {
-    /// The baud rate the port's user set last.
-    fn host_speed(&self) -> Option<libc::speed_t> {
-        // SAFETY: termios is plain data; the fd is valid.
+    /// The baud rate the port's user set last (termios2 holds it as a
+    /// number however it was set).
+    fn host_baud(&self) -> Option<u32> {
+        // SAFETY: termios2 is plain data; the fd is valid; TCGETS2 fills it.
         unsafe {
-            let mut t: libc::termios = std::mem::zeroed();
-            (libc::tcgetattr(self.master.as_raw_fd(), &mut t) == 0)
-                .then(|| libc::cfgetospeed(&t))
+            let mut t: libc::termios2 = std::mem::zeroed();
+            (libc::ioctl(self.master.as_raw_fd(), libc::TCGETS2, &mut t) == 0)
+                .then_some(t.c_ospeed)
         }
     }
 
@@ -221,12 +222,12 @@ pub fn run(cfg: ServeConfig) -> anyhow::Result<()> {
     if !(cfg.speed.is_finite() && cfg.speed > 0.0 && cfg.speed <= 100.0) {
         anyhow::bail!("--speed {}: must be within (0, 100]", cfg.speed);
     }
-    let Some(twin_speed) = baud_constant(cfg.baud) else {
+    if baud_constant(cfg.baud).is_none() {
         anyhow::bail!(
             "--baud {}: a pseudo-terminal offers 1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200 or 230400",
             cfg.baud
         );
-    };
+    }
     let mut world = World::new(&cfg.scene, &Board::default(), cfg.seed);
     let mut camera = Camera::new(&cfg.scene, cfg.seed).context("the twin's camera")?;
     let mut person = SimPerson::new(
@@ -274,7 +275,8 @@ pub fn run(cfg: ServeConfig) -> anyhow::Result<()> {
     let mut frame = RgbImage::new(1, 1);
     let mut buf = [0u8; 1024];
     let mut answers = Vec::new();
-    let mut spoken_to = false;
+    let mut spoken_to: Option<Instant> = None;
+    let mut truth = TwinRecord::default();
     let mut told = false;
     let mut arm_moved_at = Instant::now();
     let mut last_look = Instant::now();
@@ -285,8 +287,8 @@ pub fn run(cfg: ServeConfig) -> anyhow::Result<()> {
         // The serial line.
         let n = pty.read(&mut buf);
         if n > 0 {
-            spoken_to = true;
-            if pty.host_speed() == Some(twin_speed) {
+            spoken_to.get_or_insert_with(Instant::now);
+            if pty.host_baud().is_none_or(|b| b == cfg.baud) {
                 controller.feed(&buf[..n], &mut world, &mut answers);
             } else {
                 // Framing errors both ways: the host's bytes are noise to
@@ -308,6 +310,7 @@ pub fn run(cfg: ServeConfig) -> anyhow::Result<()> {
                 Job::Person { message, reply } => {
                     told = true;
                     let _ = reply.send(hear(&mut person, &mut world, message));
+                    truth.book(&person, &world);
                 }
                 Job::Status { reply } => {
                     let _ = reply.send(serde_json::json!({
@@ -316,7 +319,10 @@ pub fn run(cfg: ServeConfig) -> anyhow::Result<()> {
                         "protocol": cfg.protocol.name(),
                         "moving": world.arm.is_moving(),
                         "person_plies": person.plies(),
-                        "board": world.true_board().to_string(),
+                        "true_board": world.true_board().to_string(),
+                        "pieces_knocked_over": world.knocked_over(),
+                        "robot_moves": truth.robot_moves,
+                        "max_placement_error_mm": truth.max_placement_error_mm(),
                     }));
                 }
             }
@@ -352,11 +358,15 @@ pub fn run(cfg: ServeConfig) -> anyhow::Result<()> {
         if last_look.elapsed() >= Duration::from_millis(250) && rested && !world.hand.is_busy() {
             last_look = Instant::now();
             let _ = person.look(&world);
+            truth.book(&person, &world);
             let mine = person.position().turn() == person.color;
-            if !told && spoken_to && mine && !person.position().is_game_over() {
+            // On its own only once the robot's side has had time to speak to it.
+            let awake = spoken_to.is_some_and(|t| t.elapsed().as_secs_f64() >= ARM_REST_WALL_S);
+            if !told && awake && mine && !person.position().is_game_over() {
                 if let Err(e) = person.your_turn(&mut world) {
                     eprintln!("twin serve: the person does not move: {e}");
                 }
+                truth.book(&person, &world);
             }
             if person.position().is_game_over() && game_over_at.is_none() {
                 eprintln!(
@@ -370,12 +380,70 @@ pub fn run(cfg: ServeConfig) -> anyhow::Result<()> {
             if t.elapsed().as_secs_f64() > GAME_OVER_GRACE_S
                 && last_request.elapsed().as_secs_f64() > GAME_OVER_GRACE_S / 2.0
             {
+                eprintln!(
+                    "twin serve: {} robot moves, placement max {:.2} mm, {} pieces knocked over",
+                    truth.robot_moves.len(),
+                    truth.max_placement_error_mm(),
+                    world.knocked_over()
+                );
                 return Ok(());
             }
         }
         if !stepped && n == 0 {
             std::thread::sleep(Duration::from_micros(500));
         }
+    }
+}
+
+/// What the twin measures of the robot's moves (its ground truth; the play
+/// side never sees it, tests and benches read it from `/api/status`).
+#[derive(Debug, Default)]
+struct TwinRecord {
+    /// Moves of the game already looked at.
+    booked: usize,
+    robot_moves: Vec<serde_json::Value>,
+}
+
+impl TwinRecord {
+    /// Measures every robot move the person has booked since the last call.
+    fn book(&mut self, person: &SimPerson, world: &World) {
+        let robot = !person.color;
+        let moves = person.moves();
+        let mut pos = Chess::default();
+        for (i, m) in moves.iter().enumerate() {
+            if i >= self.booked && pos.turn() == robot {
+                let to = match m {
+                    shakmaty::Move::Castle { king, rook } => {
+                        Square::from_coords(
+                            if rook.file() > king.file() {
+                                shakmaty::File::G
+                            } else {
+                                shakmaty::File::C
+                            },
+                            king.rank(),
+                        )
+                    }
+                    other => other.to(),
+                };
+                let error = world
+                    .piece_on(to)
+                    .map(|p| world.offset_from_square_mm(p, to));
+                self.robot_moves.push(serde_json::json!({
+                    "ply": i + 1,
+                    "uci": m.to_uci(shakmaty::CastlingMode::Standard).to_string(),
+                    "placement_error_mm": error,
+                }));
+            }
+            pos.play_unchecked(*m);
+        }
+        self.booked = moves.len();
+    }
+
+    fn max_placement_error_mm(&self) -> f64 {
+        self.robot_moves
+            .iter()
+            .filter_map(|m| m["placement_error_mm"].as_f64())
+            .fold(0.0, f64::max)
     }
 }
 
