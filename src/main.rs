@@ -1275,8 +1275,14 @@ fn real_table_game(
     robot: Option<PathBuf>,
 ) -> anyhow::Result<marineblue::game::Report> {
     use marineblue::hw::{camera::CameraSpec, port::PortSpec};
-    let (CameraSpec::File(_) | CameraSpec::Dir(_) | CameraSpec::Http { .. } | CameraSpec::V4l2 { .. }, false, Some(person)) =
-        (camera, *port == PortSpec::Twin, person)
+    let (
+        CameraSpec::File(_)
+        | CameraSpec::Dir(_)
+        | CameraSpec::Http { .. }
+        | CameraSpec::V4l2 { .. },
+        false,
+        Some(person),
+    ) = (camera, *port == PortSpec::Twin, person)
     else {
         anyhow::bail!(
             "a game off the twin needs a real camera (--camera file:|dir:|http://…), a real port (--port serial:…|record:FILE|print) and --opponent person (or the served twin's http://…/api/person); the twin's in-process person cannot sit at a real board"
@@ -1295,7 +1301,9 @@ fn real_table_game(
             .map_err(anyhow::Error::msg)?,
         port: port.open().map_err(anyhow::Error::msg)?,
         opponent: if person.starts_with("http://") {
-            Box::new(marineblue::hw::person::RemotePerson::new(&person).map_err(anyhow::Error::msg)?)
+            Box::new(
+                marineblue::hw::person::RemotePerson::new(&person).map_err(anyhow::Error::msg)?,
+            )
         } else {
             Box::new(marineblue::hw::person::TerminalPerson::new())
         },

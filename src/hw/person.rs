@@ -143,7 +143,8 @@ impl Opponent for RemotePerson {
         self.tell(serde_json::json!({ "say": "remind", "waited_s": waited_s }));
     }
     fn promotion(&mut self, square: Square, _timeout_s: f64) -> Option<Role> {
-        let r = self.tell(serde_json::json!({ "say": "promotion", "square": square.to_string() }))?;
+        let r =
+            self.tell(serde_json::json!({ "say": "promotion", "square": square.to_string() }))?;
         match r["role"].as_str()? {
             "q" => Some(Role::Queen),
             "r" => Some(Role::Rook),

@@ -120,9 +120,9 @@ impl PortSpec {
                         .and_then(LineDriver::hello)
                         .map_err(|e| e.to_string())?,
                     ),
-                    Protocol::Ssc32 | Protocol::Maestro => Box::new(
-                        HostedDriver::open(path, wiring, baud).map_err(|e| e.to_string())?,
-                    ),
+                    Protocol::Ssc32 | Protocol::Maestro => {
+                        Box::new(HostedDriver::open(path, wiring, baud).map_err(|e| e.to_string())?)
+                    }
                 }
             }
         })

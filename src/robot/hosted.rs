@@ -123,13 +123,12 @@ impl HostedDriver {
         let n = usize::from(Dialect::Lpt.max_servo());
         let timeout = Duration::from_millis(wiring.reply_timeout_ms);
         let mut wire = wire;
-        let greeting = wire.hello(&mut link, timeout).map_err(|m| DriverError::Port {
-            port: path.to_string(),
-            message: format!(
-                "{m} (expected a {} at {baud} baud)",
-                wire.protocol()
-            ),
-        })?;
+        let greeting = wire
+            .hello(&mut link, timeout)
+            .map_err(|m| DriverError::Port {
+                port: path.to_string(),
+                message: format!("{m} (expected a {} at {baud} baud)", wire.protocol()),
+            })?;
         let mut d = HostedDriver {
             link,
             wire,
@@ -276,7 +275,11 @@ impl ServoDriver for HostedDriver {
                         .send_move(&mut self.link, &moves, duration_s)
                         .map_err(|m| self.fault(m))?;
                 }
-                for (s, m) in servos.iter().filter(|s| self.wiring.of(s.channel).is_some()).zip(&moves) {
+                for (s, m) in servos
+                    .iter()
+                    .filter(|s| self.wiring.of(s.channel).is_some())
+                    .zip(&moves)
+                {
                     self.commanded[s.channel] = Some(m.us);
                 }
                 let ends = Instant::now() + Duration::from_secs_f64(duration_s);

@@ -206,9 +206,7 @@ impl Wire for Maestro {
         }
         let mut sorted: Vec<&WireMove> = moves.iter().collect();
         sorted.sort_by_key(|m| m.channel);
-        let contiguous = sorted
-            .windows(2)
-            .all(|w| w[1].channel == w[0].channel + 1);
+        let contiguous = sorted.windows(2).all(|w| w[1].channel == w[0].channel + 1);
         if contiguous && sorted.len() > 1 {
             let q: Vec<u16> = sorted.iter().map(|m| quarter_us(m.us)).collect();
             bytes.extend(self.frame(set_multiple_targets(sorted[0].channel, &q)));
@@ -273,13 +271,19 @@ mod tests {
             [0x9F, 0x02, 0x00, 0x70, 0x2E, 0x58, 0x36]
         );
         assert_eq!(get_position(2), [0x90, 0x02]);
-        assert_eq!(pololu(12, &set_target(0, 6000)), [0xAA, 0x0C, 0x04, 0x00, 0x70, 0x2E]);
+        assert_eq!(
+            pololu(12, &set_target(0, 6000)),
+            [0xAA, 0x0C, 0x04, 0x00, 0x70, 0x2E]
+        );
         assert_eq!(pololu(12, &[GET_MOVING_STATE]), [0xAA, 0x0C, 0x13]);
         assert_eq!(quarter_us(1500.0), 6000);
         assert_eq!(speed_units(2500.0), 100);
         assert_eq!(speed_units(1.0), 1, "moving at all is never 'no limit'");
         assert_eq!(accel_units(12_500.0), 40);
         assert_eq!(accel_units(1e9), 255);
-        assert_eq!(describe_errors(0x0011), "serial signal error (wrong baud rate?), serial protocol error");
+        assert_eq!(
+            describe_errors(0x0011),
+            "serial signal error (wrong baud rate?), serial protocol error"
+        );
     }
 }

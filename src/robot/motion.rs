@@ -140,7 +140,6 @@ impl Profile {
     }
 }
 
-
 /// What a native command asks of the channels, resolved against their
 /// state (settings are applied to `params` on the way).
 #[derive(Debug, Clone, PartialEq)]

@@ -72,7 +72,10 @@ impl LineDriver {
         self.wait_motion().map_err(|e| match e {
             DriverError::Port { port, message } => DriverError::Port {
                 port,
-                message: format!("{message} (expected a line-protocol controller at {} baud)", self.settings.baud),
+                message: format!(
+                    "{message} (expected a line-protocol controller at {} baud)",
+                    self.settings.baud
+                ),
             },
             other => other,
         })?;

@@ -119,7 +119,10 @@ mod tests {
 
     #[test]
     fn commands_are_byte_exact() {
-        assert_eq!(group(&[(0, 1500), (1, 1620)], Some(850)), "#0P1500#1P1620T850\r");
+        assert_eq!(
+            group(&[(0, 1500), (1, 1620)], Some(850)),
+            "#0P1500#1P1620T850\r"
+        );
         assert_eq!(group(&[(4, 900)], None), "#4P900\r");
         assert_eq!(group(&[(31, 2500)], Some(100_000)), "#31P2500T65535\r");
         assert_eq!(release(&[2, 3]), "#2P0#3P0\r");

@@ -49,7 +49,9 @@ impl std::str::FromStr for Protocol {
             "line" => Ok(Protocol::Line),
             "ssc32" => Ok(Protocol::Ssc32),
             "maestro" => Ok(Protocol::Maestro),
-            other => Err(format!("{other:?} is not a protocol (line, ssc32, maestro)")),
+            other => Err(format!(
+                "{other:?} is not a protocol (line, ssc32, maestro)"
+            )),
         }
     }
 }
@@ -169,12 +171,12 @@ impl Wiring {
             let message = e.into_inner().to_string().trim().to_string();
             format!("{field}: {message}")
         })?;
-        w.check().map_err(|(field, message)| {
-            match crate::scene::find_key_line(text, &field) {
+        w.check().map_err(
+            |(field, message)| match crate::scene::find_key_line(text, &field) {
                 Some(line) => format!("{field} (line {line}): {message}"),
                 None => format!("{field}: {message}"),
-            }
-        })?;
+            },
+        )?;
         Ok(w)
     }
 
@@ -189,7 +191,10 @@ impl Wiring {
             if self.protocol != Protocol::Maestro {
                 return fail(
                     "device",
-                    format!("only a Maestro has a device number, not {}", self.protocol.name()),
+                    format!(
+                        "only a Maestro has a device number, not {}",
+                        self.protocol.name()
+                    ),
                 );
             }
             if d > 127 {
@@ -197,7 +202,10 @@ impl Wiring {
             }
         }
         if !(1..=1000).contains(&self.poll_ms) {
-            return fail("poll_ms", format!("must be within 1..1000, got {}", self.poll_ms));
+            return fail(
+                "poll_ms",
+                format!("must be within 1..1000, got {}", self.poll_ms),
+            );
         }
         if !(10..=10_000).contains(&self.reply_timeout_ms) {
             return fail(
@@ -205,8 +213,7 @@ impl Wiring {
                 format!("must be within 10..10000, got {}", self.reply_timeout_ms),
             );
         }
-        if !(self.motion_timeout_s.is_finite() && (0.5..=600.0).contains(&self.motion_timeout_s))
-        {
+        if !(self.motion_timeout_s.is_finite() && (0.5..=600.0).contains(&self.motion_timeout_s)) {
             return fail(
                 "motion_timeout_s",
                 format!("must be within 0.5..600, got {}", self.motion_timeout_s),
@@ -218,7 +225,10 @@ impl Wiring {
         for (i, s) in self.servo.iter().enumerate() {
             let f = |name: &str| format!("servo[{i}].{name}");
             if !(1..=6).contains(&s.servo) {
-                return fail(&f("servo"), format!("must be a Robix servo 1..6, got {}", s.servo));
+                return fail(
+                    &f("servo"),
+                    format!("must be a Robix servo 1..6, got {}", s.servo),
+                );
             }
             if s.channel >= self.protocol.channels() {
                 return fail(
@@ -232,7 +242,10 @@ impl Wiring {
                 );
             }
             if let Some(j) = self.servo[..i].iter().position(|o| o.servo == s.servo) {
-                return fail(&f("servo"), format!("servo {} is already wired in servo[{j}]", s.servo));
+                return fail(
+                    &f("servo"),
+                    format!("servo {} is already wired in servo[{j}]", s.servo),
+                );
             }
             if let Some(j) = self.servo[..i].iter().position(|o| o.channel == s.channel) {
                 return fail(
@@ -246,7 +259,11 @@ impl Wiring {
                     format!("must be within (0, 2] µs, got {}", s.us_per_unit),
                 );
             }
-            for (name, v) in [("centre_us", s.centre_us), ("min_us", s.min_us), ("max_us", s.max_us)] {
+            for (name, v) in [
+                ("centre_us", s.centre_us),
+                ("min_us", s.min_us),
+                ("max_us", s.max_us),
+            ] {
                 if !(v.is_finite() && (400.0..=2600.0).contains(&v)) {
                     return fail(&f(name), format!("must be within 400..2600 µs, got {v}"));
                 }
@@ -260,7 +277,10 @@ impl Wiring {
             if !(s.min_us..=s.max_us).contains(&s.centre_us) {
                 return fail(
                     &f("centre_us"),
-                    format!("must lie within min_us..max_us ({}..{}), got {}", s.min_us, s.max_us, s.centre_us),
+                    format!(
+                        "must lie within min_us..max_us ({}..{}), got {}",
+                        s.min_us, s.max_us, s.centre_us
+                    ),
                 );
             }
         }
@@ -269,7 +289,9 @@ impl Wiring {
 
     /// The wiring of a Robix channel (0-based servo − 1).
     pub fn of(&self, channel: usize) -> Option<&ServoWiring> {
-        self.servo.iter().find(|s| usize::from(s.servo) == channel + 1)
+        self.servo
+            .iter()
+            .find(|s| usize::from(s.servo) == channel + 1)
     }
 }
 
@@ -298,22 +320,46 @@ mod tests {
         let base = "protocol = \"ssc32\"\n[[servo]]\nservo = 1\nchannel = 0\n";
         assert!(Wiring::parse(base).is_ok());
         for (text, says) in [
-            ("protocol = \"rs485\"\n[[servo]]\nservo = 1\nchannel = 0\n", "protocol"),
-            ("protocol = \"ssc32\"\nbaud = 12\n[[servo]]\nservo = 1\nchannel = 0\n", "baud"),
-            ("protocol = \"ssc32\"\n[[servo]]\nservo = 1\nchannel = 40\n", "servo[0].channel"),
-            ("protocol = \"maestro\"\n[[servo]]\nservo = 1\nchannel = 30\n", "channels 0..23"),
-            (&format!("{base}[[servo]]\nservo = 1\nchannel = 1\n"), "already wired"),
-            (&format!("{base}[[servo]]\nservo = 2\nchannel = 0\n"), "already drives"),
+            (
+                "protocol = \"rs485\"\n[[servo]]\nservo = 1\nchannel = 0\n",
+                "protocol",
+            ),
+            (
+                "protocol = \"ssc32\"\nbaud = 12\n[[servo]]\nservo = 1\nchannel = 0\n",
+                "baud",
+            ),
+            (
+                "protocol = \"ssc32\"\n[[servo]]\nservo = 1\nchannel = 40\n",
+                "servo[0].channel",
+            ),
+            (
+                "protocol = \"maestro\"\n[[servo]]\nservo = 1\nchannel = 30\n",
+                "channels 0..23",
+            ),
+            (
+                &format!("{base}[[servo]]\nservo = 1\nchannel = 1\n"),
+                "already wired",
+            ),
+            (
+                &format!("{base}[[servo]]\nservo = 2\nchannel = 0\n"),
+                "already drives",
+            ),
             (&format!("{base}us_per_unit = 0\n"), "servo[0].us_per_unit"),
-            (&format!("{base}min_us = 2000\nmax_us = 1000\n"), "servo[0].min_us"),
+            (
+                &format!("{base}min_us = 2000\nmax_us = 1000\n"),
+                "servo[0].min_us",
+            ),
             (&format!("{base}centre = 1500\n"), "unknown field"),
-            ("protocol = \"ssc32\"\ndevice = 3\n[[servo]]\nservo = 1\nchannel = 0\n", "device"),
+            (
+                "protocol = \"ssc32\"\ndevice = 3\n[[servo]]\nservo = 1\nchannel = 0\n",
+                "device",
+            ),
             ("protocol = \"ssc32\"\n", "servo"),
         ] {
             let e = Wiring::parse(text).unwrap_err();
             assert!(e.contains(says), "{text:?}: {e}");
         }
         let e = Wiring::parse(&format!("{base}max_us = 9000\n")).unwrap_err();
-        assert!(e.contains("line 6"), "{e}");
+        assert!(e.contains("servo[0].max_us (line 5)"), "{e}");
     }
 }

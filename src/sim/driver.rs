@@ -50,12 +50,13 @@ impl ServoDriver for SimDriver<'_> {
         let mut params: Vec<ChannelParams> = (0..bx.channel_count())
             .filter_map(|ch| bx.params(ch).copied())
             .collect();
-        let resolved = motion::resolve(&cmd, &mut params, |ch| Some(bx.target(ch))).map_err(
-            |message| DriverError::Refused {
-                command: native.to_string(),
-                message,
-            },
-        )?;
+        let resolved =
+            motion::resolve(&cmd, &mut params, |ch| Some(bx.target(ch))).map_err(|message| {
+                DriverError::Refused {
+                    command: native.to_string(),
+                    message,
+                }
+            })?;
         for (ch, p) in params.into_iter().enumerate() {
             if let Some(q) = bx.params_mut(ch) {
                 *q = p;

@@ -145,7 +145,11 @@ impl Ssc32Box {
             return;
         }
         if let Some(n) = up.strip_prefix("STOP") {
-            if let Some(c) = n.parse::<usize>().ok().and_then(|ch| self.channels.get_mut(ch)) {
+            if let Some(c) = n
+                .parse::<usize>()
+                .ok()
+                .and_then(|ch| self.channels.get_mut(ch))
+            {
                 if let Some(p) = c.pulse {
                     c.target = p;
                 }
@@ -199,7 +203,9 @@ impl Ssc32Box {
         }
         let t_s = time_ms.map(|t| f64::from(t.min(65535)) / 1000.0);
         for (ch, pw, spd) in moves {
-            let Some(c) = self.channels.get_mut(ch) else { continue };
+            let Some(c) = self.channels.get_mut(ch) else {
+                continue;
+            };
             if pw == 0 {
                 c.pulse = None;
                 drive(world, &self.wiring.servo, ch as u8, None);
@@ -375,14 +381,17 @@ impl MaestroBox {
         // The Maestro clamps each target to the channel's configured range:
         // 992..2000 µs out of the box; the wired channels as the controller
         // file says (the README: set them in the Maestro Control Center).
-        let (lo, hi) = self
-            .wiring
-            .servo
-            .iter()
-            .find(|w| w.channel == ch)
-            .map_or((3968, 8000), |w| {
-                ((w.min_us * 4.0).round() as u16, (w.max_us * 4.0).round() as u16)
-            });
+        let (lo, hi) =
+            self.wiring
+                .servo
+                .iter()
+                .find(|w| w.channel == ch)
+                .map_or((3968, 8000), |w| {
+                    (
+                        (w.min_us * 4.0).round() as u16,
+                        (w.max_us * 4.0).round() as u16,
+                    )
+                });
         let t = target.clamp(lo, hi);
         if c.target == 0 || (c.speed == 0 && c.accel == 0) {
             c.position = f64::from(t);

@@ -183,33 +183,20 @@ impl Pty {
         // SAFETY: termios2 is plain data; the fd is valid; TCGETS2 fills it.
         unsafe {
             let mut t: libc::termios2 = std::mem::zeroed();
-            (libc::ioctl(self.master.as_raw_fd(), libc::TCGETS2, &mut t) == 0)
-                .then_some(t.c_ospeed)
+            (libc::ioctl(self.master.as_raw_fd(), libc::TCGETS2, &mut t) == 0).then_some(t.c_ospeed)
         }
     }
 
     fn read(&self, buf: &mut [u8]) -> usize {
         // SAFETY: buf is a valid writable buffer of its length.
-        let n = unsafe {
-            libc::read(
-                self.master.as_raw_fd(),
-                buf.as_mut_ptr().cast(),
-                buf.len(),
-            )
-        };
+        let n = unsafe { libc::read(self.master.as_raw_fd(), buf.as_mut_ptr().cast(), buf.len()) };
         usize::try_from(n).unwrap_or(0)
     }
 
     fn write(&self, bytes: &[u8]) {
         // A full buffer (nobody reading) drops the answer, as a line would.
         // SAFETY: bytes is a valid buffer of its length.
-        let _ = unsafe {
-            libc::write(
-                self.master.as_raw_fd(),
-                bytes.as_ptr().cast(),
-                bytes.len(),
-            )
-        };
+        let _ = unsafe { libc::write(self.master.as_raw_fd(), bytes.as_ptr().cast(), bytes.len()) };
     }
 }
 
@@ -266,7 +253,11 @@ pub fn run(cfg: ServeConfig) -> anyhow::Result<()> {
         cfg.baud,
         pty.path,
         cfg.speed,
-        if cfg.robot_color == Color::Black { "white" } else { "black" },
+        if cfg.robot_color == Color::Black {
+            "white"
+        } else {
+            "black"
+        },
         person.name()
     );
 
@@ -318,6 +309,12 @@ pub fn run(cfg: ServeConfig) -> anyhow::Result<()> {
                         "speed": cfg.speed,
                         "protocol": cfg.protocol.name(),
                         "moving": world.arm.is_moving(),
+                        "servo_units": (0..5)
+                            .map(|i| world.arm.commanded_units(i).round())
+                            .collect::<Vec<f64>>(),
+                        "servo_powered": (0..5)
+                            .map(|i| world.arm.controller.params(i).is_some_and(|p| p.powered))
+                            .collect::<Vec<bool>>(),
                         "person_plies": person.plies(),
                         "true_board": world.true_board().to_string(),
                         "pieces_knocked_over": world.knocked_over(),
@@ -413,16 +410,14 @@ impl TwinRecord {
         for (i, m) in moves.iter().enumerate() {
             if i >= self.booked && pos.turn() == robot {
                 let to = match m {
-                    shakmaty::Move::Castle { king, rook } => {
-                        Square::from_coords(
-                            if rook.file() > king.file() {
-                                shakmaty::File::G
-                            } else {
-                                shakmaty::File::C
-                            },
-                            king.rank(),
-                        )
-                    }
+                    shakmaty::Move::Castle { king, rook } => Square::from_coords(
+                        if rook.file() > king.file() {
+                            shakmaty::File::G
+                        } else {
+                            shakmaty::File::C
+                        },
+                        king.rank(),
+                    ),
                     other => other.to(),
                 };
                 let error = world

@@ -11,6 +11,7 @@ mod robix;
 mod robot;
 mod scenes;
 mod serial;
+mod sitl;
 mod support;
 mod vision;
 mod world;
