@@ -3,11 +3,10 @@
 
 fn main() {
     let scene = marineblue::scene::Scene::default_scene();
-    match marineblue::bench::run(&scene) {
-        Ok(r) => println!(
-            "physics_realtime_factor {:.1}  ({:.1} µs/step over {:.1} sim s)",
-            r.physics_realtime_factor, r.physics_us_per_step, r.physics_sim_seconds
-        ),
+    match marineblue::bench::physics(&scene) {
+        Ok((factor, us, sim_s)) => {
+            println!("physics_realtime_factor {factor:.1}  ({us:.1} µs/step over {sim_s:.1} sim s)")
+        }
         Err(e) => {
             eprintln!("bench failed: {e}");
             std::process::exit(1);

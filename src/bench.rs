@@ -57,6 +57,17 @@ pub struct BenchReport {
     pub game_plies: usize,
     /// Where its wall time went.
     pub game_wall_breakdown: Option<crate::game::WallBreakdown>,
+    /// The same game software-in-the-loop: `twin serve --protocol ssc32
+    /// --speed 10` in one process, `play` over its pseudo-terminal, HTTP
+    /// camera and person in another (wall seconds of the `play` process).
+    pub sitl_game_wall_s: Option<f64>,
+    pub sitl_plies: usize,
+    /// The twin's speed factor in that game.
+    pub sitl_speed: f64,
+    /// Whether it played the in-process game's moves, ply for ply.
+    pub sitl_same_moves: bool,
+    /// The twin's own measurement of its worst placement, mm.
+    pub sitl_max_placement_error_mm: Option<f64>,
 }
 
 /// Runs every benchmark.
@@ -65,7 +76,7 @@ pub struct BenchReport {
 /// Every workload that failed or whose result is wrong (the hand failed to
 /// move its pawn, no graphics adapter, a game that ended in a fault), each
 /// named: a figure is never a silent null or 0.
-pub fn run(scene: &Scene) -> Result<BenchReport, String> {
+pub fn run(scene: &Scene, scene_path: &std::path::Path) -> Result<BenchReport, String> {
     let mut failed: Vec<String> = Vec::new();
     let f = &mut failed;
     let physics = take(f, "physics", physics(scene));
@@ -80,6 +91,10 @@ pub fn run(scene: &Scene) -> Result<BenchReport, String> {
         placement(scene, 200).and_then(Placement::checked),
     );
     let g = take(f, "game", default_game(scene));
+    let sitl = g.as_ref().and_then(|g| {
+        let moves: Vec<String> = g.moves.iter().map(|m| m.uci.clone()).collect();
+        take(f, "sitl", sitl_game(scene_path, &moves))
+    });
     if !failed.is_empty() {
         return Err(format!(
             "{} benchmark workload(s) failed: {}",
@@ -96,7 +111,18 @@ pub fn run(scene: &Scene) -> Result<BenchReport, String> {
         Some(engine_rate),
         Some(p),
         Some(g),
-    ) = (physics, render, v, ik_us, robix_rate, engine_rate, p, g)
+        Some(sitl),
+    ) = (
+        physics,
+        render,
+        v,
+        ik_us,
+        robix_rate,
+        engine_rate,
+        p,
+        g,
+        sitl,
+    )
     else {
         return Err("a workload gave no figure".into());
     };
@@ -123,6 +149,11 @@ pub fn run(scene: &Scene) -> Result<BenchReport, String> {
         game_sim_to_wall: Some(g.sim_to_wall),
         game_plies: g.plies,
         game_wall_breakdown: Some(g.wall_breakdown),
+        sitl_game_wall_s: Some(sitl.wall_s),
+        sitl_plies: sitl.plies,
+        sitl_speed: SITL_SPEED,
+        sitl_same_moves: sitl.same_moves,
+        sitl_max_placement_error_mm: Some(sitl.max_placement_mm),
     })
 }
 
@@ -140,7 +171,7 @@ fn take<T>(failed: &mut Vec<String>, name: &str, r: Result<T, String>) -> Option
 /// The physics workload: the arm picks the e7 pawn and sets it on e5 and back
 /// (ground-truth scripted poses) while the hand moves e2→e4 and back; returns
 /// (realtime factor, µs/step, sim seconds).
-fn physics(scene: &Scene) -> Result<(f64, f64, f64), String> {
+pub fn physics(scene: &Scene) -> Result<(f64, f64, f64), String> {
     let mut world = World::new(scene, &Board::default(), scene.seed);
     world.settle(1.0);
     let start_ticks = world.clock.ticks();
@@ -517,4 +548,151 @@ fn default_game(scene: &Scene) -> Result<crate::game::Report, String> {
         ));
     }
     Ok(r)
+}
+
+/// The twin's speed factor in the SITL game.
+const SITL_SPEED: f64 = 10.0;
+
+struct Sitl {
+    wall_s: f64,
+    plies: usize,
+    same_moves: bool,
+    max_placement_mm: f64,
+}
+
+/// A child process killed when dropped.
+struct Killed(std::process::Child);
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// The default game over `twin serve`: calibrations through the served
+/// camera and the twin's robot procedure, then `play` as on hardware.
+fn sitl_game(scene_path: &std::path::Path, in_process: &[String]) -> Result<Sitl, String> {
+    use std::io::BufRead;
+    use std::process::{Command, Stdio};
+    let exe = std::env::current_exe().map_err(|e| format!("cannot find this program: {e}"))?;
+    let dir = std::env::temp_dir().join(format!("marineblue-bench-sitl-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let scene = scene_path.to_string_lossy().to_string();
+    let mut child = Command::new(&exe)
+        .args(["twin", "serve", "--protocol", "ssc32", "--scene", &scene])
+        .args(["--speed", &SITL_SPEED.to_string()])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .map_err(|e| format!("cannot start twin serve: {e}"))?;
+    let stdout = child.stdout.take();
+    let served = Killed(child);
+    let mut lines = std::io::BufReader::new(stdout.ok_or("twin serve has no stdout")?).lines();
+    let mut field = |name: &str| -> Result<String, String> {
+        let l = lines
+            .next()
+            .ok_or_else(|| format!("twin serve stopped before printing {name}"))?
+            .map_err(|e| e.to_string())?;
+        l.strip_prefix(&format!("{name}: "))
+            .map(str::to_string)
+            .ok_or_else(|| format!("twin serve printed {l:?}, not {name}: …"))
+    };
+    let (port, camera, person) = (field("port")?, field("camera")?, field("person")?);
+    let run = |args: &[&str]| -> Result<std::process::Output, String> {
+        let o = Command::new(&exe)
+            .args(args)
+            .stdin(Stdio::null())
+            .output()
+            .map_err(|e| e.to_string())?;
+        if o.status.success() {
+            Ok(o)
+        } else {
+            Err(format!(
+                "marineblue {}: {}",
+                args.join(" "),
+                String::from_utf8_lossy(&o.stderr).trim()
+            ))
+        }
+    };
+    let p = |f: &str| dir.join(f).to_string_lossy().to_string();
+    run(&[
+        "calibrate",
+        "vision",
+        "--scene",
+        &scene,
+        "--camera",
+        &camera,
+        "--out",
+        &p("vision.toml"),
+    ])?;
+    run(&[
+        "calibrate",
+        "robot",
+        "--scene",
+        &scene,
+        "--out",
+        &p("robot.toml"),
+    ])?;
+    let t0 = Instant::now();
+    let o = run(&[
+        "play",
+        "--scene",
+        &scene,
+        "--camera",
+        &camera,
+        "--port",
+        &format!("serial:{port}:ssc32"),
+        "--opponent",
+        &person,
+        "--vision",
+        &p("vision.toml"),
+        "--robot",
+        &p("robot.toml"),
+        "--out",
+        &p("game"),
+        "--json",
+    ])?;
+    let wall_s = t0.elapsed().as_secs_f64();
+    let report: serde_json::Value =
+        serde_json::from_slice(&o.stdout).map_err(|e| format!("play's report: {e}"))?;
+    let moves: Vec<String> = report["moves"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .filter_map(|m| m["uci"].as_str().map(str::to_string))
+                .collect()
+        })
+        .unwrap_or_default();
+    if report["unrecovered_faults"] != 0 {
+        return Err(format!(
+            "the SITL game had unrecovered faults: {}",
+            report["faults"]
+        ));
+    }
+    // The twin books the robot's last move once its arm has rested.
+    let status = crate::hw::http::Url::parse(&person.replace("/api/person", "/api/status"))?;
+    let t1 = Instant::now();
+    let s = loop {
+        let body = status.request(
+            None,
+            "application/json",
+            std::time::Duration::from_secs(5),
+            1 << 20,
+        )?;
+        let s: serde_json::Value = serde_json::from_slice(&body).map_err(|e| e.to_string())?;
+        if s["person_plies"].as_u64() >= Some(moves.len() as u64) || t1.elapsed().as_secs() > 10 {
+            break s;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(200));
+    };
+    drop(served);
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(Sitl {
+        wall_s,
+        plies: moves.len(),
+        same_moves: moves == in_process,
+        max_placement_mm: s["max_placement_error_mm"].as_f64().unwrap_or(f64::NAN),
+    })
 }

@@ -948,8 +948,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             })
         }
         Command::Bench { scene, json } => {
-            let scene = load_scene(&scene)?;
-            let report = marineblue::bench::run(&scene)
+            let scene_value = load_scene(&scene)?;
+            let report = marineblue::bench::run(&scene_value, &scene)
                 .map_err(anyhow::Error::msg)
                 .context("benchmark failed")?;
             if json {
@@ -977,6 +977,20 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     println!(
                         "game_wall_s              {w:.2}  ({} plies, {r:.0}× real time)",
                         report.game_plies
+                    );
+                }
+                if let (Some(w), Some(p)) =
+                    (report.sitl_game_wall_s, report.sitl_max_placement_error_mm)
+                {
+                    println!(
+                        "sitl_game_wall_s         {w:.2}  ({} plies over twin serve at {}×, {}, placement max {p:.2} mm)",
+                        report.sitl_plies,
+                        report.sitl_speed,
+                        if report.sitl_same_moves {
+                            "the same moves"
+                        } else {
+                            "OTHER MOVES than in-process"
+                        }
                     );
                 }
                 println!("ik_us_per_solve          {:.2}", report.ik_us_per_solve);
