@@ -238,8 +238,10 @@ impl ServoDriver for HostedDriver {
         let cmd = parse_native(native, self.dialect).map_err(|e| refused(e.to_string()))?;
         let unwired = self.unwired(&cmd);
         if !unwired.is_empty() {
+            let names: Vec<String> = unwired.iter().map(u8::to_string).collect();
             return Err(refused(format!(
-                "servo {unwired:?} is wired to no channel of the {} (see the controller file)",
+                "servo {} is wired to no channel of the {} (see the controller file)",
+                names.join(", "),
                 self.wire.protocol()
             )));
         }

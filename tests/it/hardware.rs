@@ -163,9 +163,33 @@ fn real_ports_and_cameras_fail_naming_what_is_missing() {
         err.contains("http://"),
         "advises the HTTP snapshot route: {err}"
     );
-    let r = marineblue(&["play", "--port", "serial:/dev/x:ssc32"]);
+    let r = marineblue(&["play", "--port", "serial:/dev/x:rs485"]);
     let err = String::from_utf8_lossy(&r.stderr);
-    assert!(err.contains("ssc32") && err.contains("not built"), "{err}");
+    assert!(
+        err.contains("\"rs485\" is not a protocol (line, ssc32, maestro)"),
+        "{err}"
+    );
+    for protocol in ["ssc32", "maestro", "controllers/ssc32u.toml"] {
+        let r = marineblue(&[
+            "robix",
+            "tests/data/robix/capture.rbx",
+            "--driver",
+            &format!("serial:/nonexistent:{protocol}"),
+        ]);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert!(
+            !r.status.success() && err.contains("/nonexistent") && err.contains("cannot open"),
+            "{err}"
+        );
+    }
+    let r = marineblue(&[
+        "robix",
+        "tests/data/robix/capture.rbx",
+        "--driver",
+        "serial:/nonexistent:no-such-file.toml",
+    ]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(err.contains("no-such-file.toml"), "{err}");
 }
 
 /// The twin's instruments, with every figure they give written down — as a

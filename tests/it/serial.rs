@@ -377,7 +377,7 @@ fn robix_scripts_become_ssc32_group_lines() {
     );
     // Servo 6 is wired to nothing: refused by name, nothing sent.
     let e = d.send("move 6 to 10").unwrap_err();
-    assert!(e.to_string().contains("servo [6]"), "{e}");
+    assert!(e.to_string().contains("servo 6"), "{e}");
     // Beyond the controller file's pulse range: refused, nothing sent.
     let e = d
         .send("p0pos 1 4600")
