@@ -14,6 +14,7 @@
 //! See `ARCHITECTURE.md` for the module map and the data flow.
 
 pub mod bench;
+pub mod campaign;
 pub mod engine;
 pub mod files;
 pub mod game;

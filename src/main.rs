@@ -196,6 +196,30 @@ enum Command {
         #[arg(long)]
         strict: bool,
     },
+    /// Campaigns of seeded games: `campaign SPEC.toml --out DIR [--shard I/N]`
+    /// plays (one game per core; the shard also from SLURM_ARRAY_TASK_ID /
+    /// SLURM_ARRAY_TASK_COUNT or JOB_COMPLETION_INDEX), `campaign report DIR`
+    /// merges every shard's results.
+    #[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+    Campaign {
+        #[command(subcommand)]
+        command: Option<CampaignCommand>,
+        /// The campaign file (scenes, seeds, engines, faults).
+        #[arg(required = true)]
+        spec: Option<PathBuf>,
+        /// Where results go (shards may share it).
+        #[arg(long, required = true)]
+        out: Option<PathBuf>,
+        /// Play only the games whose index ≡ I (mod N).
+        #[arg(long, value_name = "I/N")]
+        shard: Option<String>,
+        /// With JOB_COMPLETION_INDEX (a Kubernetes Indexed Job): how many shards.
+        #[arg(long)]
+        shards: Option<usize>,
+        /// Games at once (default: SLURM_CPUS_PER_TASK, 1 in a Slurm array, else every core).
+        #[arg(long)]
+        jobs: Option<usize>,
+    },
     /// The twin as its own process (software-in-the-loop).
     Twin {
         #[command(subcommand)]
@@ -270,6 +294,20 @@ enum Command {
         scene: PathBuf,
         #[arg(long)]
         json: bool,
+    },
+}
+
+#[derive(Subcommand)]
+enum CampaignCommand {
+    /// Merge every shard's results: figures, failing games with their replay
+    /// commands, DIR/report.html; with --baseline, what got worse.
+    Report {
+        dir: PathBuf,
+        #[arg(long)]
+        json: bool,
+        /// Another campaign's folder to compare with.
+        #[arg(long)]
+        baseline: Option<PathBuf>,
     },
 }
 
@@ -873,6 +911,110 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             scene,
             strict,
         } => robix_command(script, dialect, driver, scene, strict),
+        Command::Campaign {
+            command: Some(CampaignCommand::Report { dir, json, baseline }),
+            ..
+        } => {
+            use marineblue::campaign::report;
+            if !dir.join("results").is_dir() {
+                anyhow::bail!(
+                    "{}: no campaign results here (expected {}/results/*.jsonl from `campaign SPEC --out {}`)",
+                    dir.display(),
+                    dir.display(),
+                    dir.display()
+                );
+            }
+            let s = report::summarize(&dir);
+            let worse = match &baseline {
+                Some(b) => {
+                    if !b.join("results").is_dir() {
+                        anyhow::bail!("--baseline {}: no campaign results there", b.display());
+                    }
+                    Some(report::worse(&s, &report::summarize(b)))
+                }
+                None => None,
+            };
+            let page = dir.join("report.html");
+            marineblue::files::write_atomic(&page, report::html(&dir, &s, worse.as_deref()).as_bytes())
+                .with_context(|| format!("cannot write {}", page.display()))?;
+            if json {
+                let mut v = serde_json::to_value(&s)?;
+                if let Some(w) = &worse {
+                    v["worse_than_baseline"] = serde_json::json!(w);
+                }
+                println!("{}", serde_json::to_string_pretty(&v)?);
+            } else {
+                print!("{}", report::text(&s));
+                if let Some(w) = &worse {
+                    if w.is_empty() {
+                        println!("against the baseline: nothing got worse");
+                    }
+                    for l in w {
+                        println!("WORSE: {l}");
+                    }
+                }
+                println!("report: {}", page.display());
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Campaign {
+            command: None,
+            spec,
+            out,
+            shard,
+            shards,
+            jobs,
+        } => {
+            use marineblue::campaign::{run, spec::Spec, Shard};
+            let (Some(spec), Some(out)) = (spec, out) else {
+                anyhow::bail!("usage: marineblue campaign SPEC.toml --out DIR [--shard I/N]");
+            };
+            let spec = Spec::load(&spec).map_err(anyhow::Error::msg)?;
+            let var = |k: &str| std::env::var(k).ok();
+            let from_env = Shard::from_env(var, shards).map_err(anyhow::Error::msg)?;
+            let shard = match &shard {
+                Some(s) => Shard::parse(s).map_err(anyhow::Error::msg)?,
+                None => from_env.unwrap_or(Shard::ALL),
+            };
+            let jobs = match jobs {
+                Some(0) => anyhow::bail!("--jobs 0: at least one game at a time"),
+                Some(j) => j,
+                None => match var("SLURM_CPUS_PER_TASK").and_then(|v| v.parse().ok()) {
+                    Some(j) => j,
+                    None if var("SLURM_ARRAY_TASK_ID").is_some() => 1,
+                    None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+                },
+            };
+            let cfg = run::RunConfig {
+                spec,
+                out: out.clone(),
+                shard,
+                jobs,
+                program: std::env::current_exe().context("cannot find this program")?,
+                progress: true,
+            };
+            eprintln!(
+                "campaign {}: {} games planned; shard {}/{} on {} worker(s), results in {}",
+                cfg.spec.name,
+                cfg.spec.games(),
+                shard.index,
+                shard.count,
+                jobs,
+                run::results_path(&out, shard).display()
+            );
+            let s = run::run(&cfg).map_err(anyhow::Error::msg)?;
+            eprintln!(
+                "shard {}/{}: {} games of its {} played ({} already recorded), {} failed; `marineblue campaign report {}` merges",
+                shard.index,
+                shard.count,
+                s.played,
+                s.planned,
+                s.skipped,
+                s.failed,
+                out.display()
+            );
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Twin {
             command:
                 TwinCommand::Serve {
