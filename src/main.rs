@@ -912,7 +912,12 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             strict,
         } => robix_command(script, dialect, driver, scene, strict),
         Command::Campaign {
-            command: Some(CampaignCommand::Report { dir, json, baseline }),
+            command:
+                Some(CampaignCommand::Report {
+                    dir,
+                    json,
+                    baseline,
+                }),
             ..
         } => {
             use marineblue::campaign::report;
@@ -935,8 +940,11 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 None => None,
             };
             let page = dir.join("report.html");
-            marineblue::files::write_atomic(&page, report::html(&dir, &s, worse.as_deref()).as_bytes())
-                .with_context(|| format!("cannot write {}", page.display()))?;
+            marineblue::files::write_atomic(
+                &page,
+                report::html(&dir, &s, worse.as_deref()).as_bytes(),
+            )
+            .with_context(|| format!("cannot write {}", page.display()))?;
             if json {
                 let mut v = serde_json::to_value(&s)?;
                 if let Some(w) = &worse {

@@ -121,7 +121,10 @@ mod tests {
         assert_eq!(Shard::from_env(env(&[]), None), Ok(None));
         assert_eq!(
             Shard::from_env(
-                env(&[("SLURM_ARRAY_TASK_ID", "3"), ("SLURM_ARRAY_TASK_COUNT", "4")]),
+                env(&[
+                    ("SLURM_ARRAY_TASK_ID", "3"),
+                    ("SLURM_ARRAY_TASK_COUNT", "4")
+                ]),
                 None
             ),
             Ok(Some(Shard { index: 3, count: 4 }))

@@ -216,7 +216,10 @@ pub fn summarize(out: &Path) -> Summary {
         games_done: lines.len(),
         games_complete: complete,
         games_lost: lines.len() - complete,
-        unrecovered_faults: lines.iter().map(|v| num(v, "unrecovered_faults")).sum::<usize>()
+        unrecovered_faults: lines
+            .iter()
+            .map(|v| num(v, "unrecovered_faults"))
+            .sum::<usize>()
             + lines.iter().filter(|v| v["status"] == "lost").count(),
         faults_by_kind: kinds,
         max_placement_error_mm: p.last().copied().unwrap_or(0.0),
@@ -260,10 +263,26 @@ pub fn worse(now: &Summary, baseline: &Summary) -> Vec<String> {
         }
     };
     for (name, a, b) in [
-        ("unrecovered faults per game", per_game(now, now.unrecovered_faults), per_game(baseline, baseline.unrecovered_faults)),
-        ("vision mismatches per game", per_game(now, now.vision_mismatches), per_game(baseline, baseline.vision_mismatches)),
-        ("knocked-over pieces per game", per_game(now, now.pieces_knocked_over), per_game(baseline, baseline.pieces_knocked_over)),
-        ("false safety pauses per game", per_game(now, now.false_safety_pauses), per_game(baseline, baseline.false_safety_pauses)),
+        (
+            "unrecovered faults per game",
+            per_game(now, now.unrecovered_faults),
+            per_game(baseline, baseline.unrecovered_faults),
+        ),
+        (
+            "vision mismatches per game",
+            per_game(now, now.vision_mismatches),
+            per_game(baseline, baseline.vision_mismatches),
+        ),
+        (
+            "knocked-over pieces per game",
+            per_game(now, now.pieces_knocked_over),
+            per_game(baseline, baseline.pieces_knocked_over),
+        ),
+        (
+            "false safety pauses per game",
+            per_game(now, now.false_safety_pauses),
+            per_game(baseline, baseline.false_safety_pauses),
+        ),
     ] {
         if a > b + 1e-9 {
             w.push(format!("{name}: {a:.3} (baseline {b:.3})"));
@@ -278,7 +297,11 @@ pub fn worse(now: &Summary, baseline: &Summary) -> Vec<String> {
         ));
     }
     for s in &now.placement_by_scene {
-        if let Some(b) = baseline.placement_by_scene.iter().find(|b| b.scene == s.scene) {
+        if let Some(b) = baseline
+            .placement_by_scene
+            .iter()
+            .find(|b| b.scene == s.scene)
+        {
             if mm(s.p95_mm, b.p95_mm) {
                 w.push(format!(
                     "{}: placement p95 {:.2} mm (baseline {:.2} mm)",
@@ -297,7 +320,8 @@ pub fn worse(now: &Summary, baseline: &Summary) -> Vec<String> {
             ));
         }
     }
-    if now.wall_seconds_mean > 1.2 * baseline.wall_seconds_mean && baseline.wall_seconds_mean > 0.0 {
+    if now.wall_seconds_mean > 1.2 * baseline.wall_seconds_mean && baseline.wall_seconds_mean > 0.0
+    {
         w.push(format!(
             "wall time per game: {:.1} s (baseline {:.1} s)",
             now.wall_seconds_mean, baseline.wall_seconds_mean
@@ -314,7 +338,14 @@ fn esc(s: &str) -> String {
 }
 
 /// An SVG histogram of `values` in `bins` bins over [0, hi].
-fn histogram_svg(title: &str, unit: &str, values: &[f64], hi: f64, bins: usize, colour: &str) -> String {
+fn histogram_svg(
+    title: &str,
+    unit: &str,
+    values: &[f64],
+    hi: f64,
+    bins: usize,
+    colour: &str,
+) -> String {
     let (w, h, pad) = (420.0, 180.0, 30.0);
     let hi = if hi > 0.0 { hi } else { 1.0 };
     let mut counts = vec![0usize; bins];
@@ -373,7 +404,10 @@ fn bars_svg(title: &str, items: &[(String, usize)]) -> String {
             y + 14.0
         ));
     }
-    s.push_str(&format!("</svg><figcaption>{}</figcaption></figure>", esc(title)));
+    s.push_str(&format!(
+        "</svg><figcaption>{}</figcaption></figure>",
+        esc(title)
+    ));
     s
 }
 
@@ -429,7 +463,11 @@ pub fn html(out: &Path, s: &Summary, worse_than_baseline: Option<&[String]>) -> 
         ));
     }
     page.push_str("</div><h2>Faults and wall time</h2><div>");
-    let kinds: Vec<(String, usize)> = s.faults_by_kind.iter().map(|(k, n)| (k.clone(), *n)).collect();
+    let kinds: Vec<(String, usize)> = s
+        .faults_by_kind
+        .iter()
+        .map(|(k, n)| (k.clone(), *n))
+        .collect();
     page.push_str(&bars_svg("faults by kind (recovered or not)", &kinds));
     let walls: Vec<f64> = lines
         .iter()

@@ -77,7 +77,11 @@ pub fn run(cfg: &RunConfig) -> Result<ShardSummary, String> {
     });
     crate::files::write_atomic(
         &cfg.out.join("campaign.json"),
-        format!("{}\n", serde_json::to_string_pretty(&plan).unwrap_or_default()).as_bytes(),
+        format!(
+            "{}\n",
+            serde_json::to_string_pretty(&plan).unwrap_or_default()
+        )
+        .as_bytes(),
     )
     .map_err(|e| format!("{}: {e}", cfg.out.join("campaign.json").display()))?;
 
@@ -208,7 +212,13 @@ fn play_one(cfg: &RunConfig, g: &PlannedGame) -> Value {
             let unrecovered: Vec<String> = faults
                 .iter()
                 .filter(|f| f["recovered"] == false)
-                .map(|f| format!("{}: {}", f["kind"].as_str().unwrap_or("?"), f["message"].as_str().unwrap_or("")))
+                .map(|f| {
+                    format!(
+                        "{}: {}",
+                        f["kind"].as_str().unwrap_or("?"),
+                        f["message"].as_str().unwrap_or("")
+                    )
+                })
                 .collect();
             let placements: Vec<Value> = r["moves"]
                 .as_array()
@@ -269,13 +279,16 @@ fn play_one(cfg: &RunConfig, g: &PlannedGame) -> Value {
     line
 }
 
-/// Runs a child with a deadline: its exit code (None if killed by a
-/// signal or the deadline), standard output and error.
+/// What a child process left: its exit code (none if killed by a signal
+/// or the deadline), standard output and error.
+type Finished = (Option<i32>, Vec<u8>, Vec<u8>);
+
+/// Runs a child with a deadline.
 fn run_with_timeout(
     program: &Path,
     args: &[String],
     timeout: Duration,
-) -> Result<(Option<i32>, Vec<u8>, Vec<u8>), String> {
+) -> Result<Finished, String> {
     use std::io::Read;
     let mut child = Command::new(program)
         .args(args)

@@ -117,10 +117,7 @@ impl Spec {
         let de = toml::Deserializer::parse(&text).map_err(|e| here(e.to_string()))?;
         let f: SpecFile = serde_path_to_error::deserialize(de).map_err(|e| {
             let field = crate::scene::path_string(e.path()).unwrap_or_default();
-            here(format!(
-                "{field}: {}",
-                e.into_inner().to_string().trim()
-            ))
+            here(format!("{field}: {}", e.into_inner().to_string().trim()))
         })?;
         if f.scenes.is_empty() {
             return Err(here("scenes: no scene listed".into()));
@@ -129,7 +126,13 @@ impl Spec {
         let scenes: Vec<PathBuf> = f
             .scenes
             .iter()
-            .map(|s| tidy(&if s.is_absolute() { s.clone() } else { base.join(s) }))
+            .map(|s| {
+                tidy(&if s.is_absolute() {
+                    s.clone()
+                } else {
+                    base.join(s)
+                })
+            })
             .collect();
         for (i, s) in scenes.iter().enumerate() {
             crate::scene::Scene::load(s).map_err(|e| here(format!("scenes[{i}]: {e}")))?;
@@ -138,7 +141,9 @@ impl Spec {
             Seeds::List(v) => v,
             Seeds::Range { from, count } => {
                 if count as usize > MAX_GAMES {
-                    return Err(here(format!("seeds.count: at most {MAX_GAMES}, got {count}")));
+                    return Err(here(format!(
+                        "seeds.count: at most {MAX_GAMES}, got {count}"
+                    )));
                 }
                 (0..count).map(|k| from.wrapping_add(k)).collect()
             }
@@ -181,7 +186,9 @@ impl Spec {
             ("bump", f.faults.bump),
         ] {
             if !(r.is_finite() && (0.0..=1.0).contains(&r)) {
-                return Err(here(format!("faults.{name}: a chance within 0..1, got {r}")));
+                return Err(here(format!(
+                    "faults.{name}: a chance within 0..1, got {r}"
+                )));
             }
         }
         Ok(Spec {
@@ -232,7 +239,11 @@ impl Spec {
         let mut p = FaultPlan::default();
         // Every draw happens whatever the rates, so one rate does not shift another's games.
         let draws: [(f64, f64, f64); 4] = std::array::from_fn(|_| {
-            (rng.random::<f64>(), rng.random::<f64>(), rng.random::<f64>())
+            (
+                rng.random::<f64>(),
+                rng.random::<f64>(),
+                rng.random::<f64>(),
+            )
         });
         let mut plies_rng = rand_pcg::Pcg64::seed_from_u64(seed.wrapping_add(index as u64));
         let hp: [usize; 2] = [human_ply(&mut plies_rng), human_ply(&mut plies_rng)];
@@ -292,7 +303,10 @@ impl Spec {
 /// under it (what a replay command shows the user).
 fn tidy(p: &Path) -> PathBuf {
     let abs = std::fs::canonicalize(p).unwrap_or_else(|_| p.to_owned());
-    match std::env::current_dir().ok().and_then(|d| abs.strip_prefix(d).ok().map(Path::to_owned)) {
+    match std::env::current_dir()
+        .ok()
+        .and_then(|d| abs.strip_prefix(d).ok().map(Path::to_owned))
+    {
         Some(rel) if !rel.as_os_str().is_empty() => rel,
         _ => abs,
     }
@@ -328,7 +342,10 @@ mod tests {
     fn spec(text: &str) -> Result<Spec, String> {
         let dir = std::env::temp_dir().join(format!("marineblue-spec-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let p = dir.join(format!("{:x}.toml", text.len() * 7919 + text.bytes().map(usize::from).sum::<usize>()));
+        let p = dir.join(format!(
+            "{:x}.toml",
+            text.len() * 7919 + text.bytes().map(usize::from).sum::<usize>()
+        ));
         std::fs::write(&p, text).unwrap();
         Spec::load(&p)
     }
@@ -345,7 +362,10 @@ mod tests {
         assert_eq!((g.seed, g.index), (6, 4));
         assert_eq!(s.game(4).unwrap().faults, g.faults, "stable");
         let (ply, d) = g.faults.bump.expect("bump always");
-        assert!(ply % 2 == 0 && ply <= 30 && d[0].hypot(d[1]) <= 5.1, "{ply} {d:?}");
+        assert!(
+            ply % 2 == 0 && ply <= 30 && d[0].hypot(d[1]) <= 5.1,
+            "{ply} {d:?}"
+        );
         assert!(s.game(6).is_none());
         let args = s.play_args(&g, Path::new("out/x"));
         assert!(args.contains(&"--bump".to_string()), "{args:?}");
@@ -357,11 +377,26 @@ mod tests {
             ("scenes = []\nseeds = [1]\n", "no scene"),
             (&format!("scenes = [\"{scene}\"]\nseeds = []\n"), "no seed"),
             ("scenes = [\"nope.toml\"]\nseeds = [1]\n", "scenes[0]"),
-            (&format!("scenes = [\"{scene}\"]\nseeds = [1]\nmax_plies = 0\n"), "max_plies"),
-            (&format!("scenes = [\"{scene}\"]\nseeds = [1]\n[faults]\nbump = 2\n"), "faults.bump"),
-            (&format!("scenes = [\"{scene}\"]\nseeds = [1]\n[faults]\nfire = 0.1\n"), "unknown field"),
-            (&format!("scenes = [\"{scene}\"]\nseeds = [1]\nopponent = \"person\"\n"), "sim:HUMAN_SPEC"),
-            (&format!("scenes = [\"{scene}\"]\nseeds = {{ from = 1, count = 2000000 }}\n"), "at most"),
+            (
+                &format!("scenes = [\"{scene}\"]\nseeds = [1]\nmax_plies = 0\n"),
+                "max_plies",
+            ),
+            (
+                &format!("scenes = [\"{scene}\"]\nseeds = [1]\n[faults]\nbump = 2\n"),
+                "faults.bump",
+            ),
+            (
+                &format!("scenes = [\"{scene}\"]\nseeds = [1]\n[faults]\nfire = 0.1\n"),
+                "unknown field",
+            ),
+            (
+                &format!("scenes = [\"{scene}\"]\nseeds = [1]\nopponent = \"person\"\n"),
+                "sim:HUMAN_SPEC",
+            ),
+            (
+                &format!("scenes = [\"{scene}\"]\nseeds = {{ from = 1, count = 2000000 }}\n"),
+                "at most",
+            ),
         ] {
             let e = spec(text).unwrap_err();
             assert!(e.contains(says), "{text}: {e}");

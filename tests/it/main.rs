@@ -1,5 +1,6 @@
 //! The one integration-test binary (one link on two cores); modules by area.
 
+mod campaign;
 mod cli;
 mod engine;
 mod fuzz;
