@@ -244,7 +244,7 @@ fn render(scene: &Scene) -> Result<(f64, String), String> {
 pub const REGRESSION_PGN: &str = include_str!("../tests/data/regression.pgn");
 
 /// (ms per frame, square accuracy, move accuracy, frames).
-fn vision(scene: &Scene) -> Result<(f64, f64, f64, usize), String> {
+pub fn vision(scene: &Scene) -> Result<(f64, f64, f64, usize), String> {
     use crate::vision::{board::Occupancy, position, Vision};
     use shakmaty::{Position, Role};
     let cal = crate::rig::calibrate_vision(scene, scene.seed).map_err(|e| e.to_string())?;

@@ -1200,7 +1200,7 @@ fn vision_command(
     if let Some(dir) = &overlay {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         vision
-            .class_map()
+            .class_map(&frame)
             .to_image()
             .save(dir.join("classes.png"))?;
         marineblue::vision::overlay::annotate(&frame, &reading, frame_ratio)

@@ -73,7 +73,7 @@ impl Loop {
             see(&Seen {
                 frame: &self.frame,
                 reading: reading.as_ref(),
-                classes: self.vision.class_map(),
+                classes: self.vision.class_map(&self.frame),
                 commanded_units: self.set_points.targets(),
             });
         }

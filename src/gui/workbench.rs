@@ -210,7 +210,7 @@ impl Live {
     /// and occupancy (Figure 4).
     pub fn show_frame(&mut self, frame: &RgbImage) {
         let reading = self.vision.analyse(frame);
-        let classes = self.vision.class_map().to_image();
+        let classes = self.vision.class_map(frame).to_image();
         self.show_read(frame, reading.as_ref(), classes);
     }
 
@@ -1151,7 +1151,7 @@ impl Workbench {
         let reading = v.analyse(&frame).map_err(|e| e.to_string())?;
         {
             let mut live = lock(&self.live);
-            live.put("calibration-classes", v.class_map().to_image());
+            live.put("calibration-classes", v.class_map(&frame).to_image());
             live.put(
                 "calibration-overlay",
                 overlay::annotate(&frame, &reading, cal.frame_ratio),

@@ -11,7 +11,7 @@
 use nalgebra::{Matrix3, Point2, SMatrix, SVector, Vector3};
 use serde::{Deserialize, Serialize};
 
-use super::classify::{Class, ClassMap};
+use super::classify::{Class, PixelClasses};
 
 /// A projective map from board coordinates (squares) to pixels.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -100,53 +100,94 @@ pub struct Scratch {
 ///
 /// # Errors
 /// No frame, or a quadrilateral with wildly unequal sides.
-pub fn find_corners(map: &ClassMap, scratch: &mut Scratch) -> Result<ImageCorners, BoardError> {
+pub fn find_corners<C: PixelClasses>(
+    mut map: C,
+    scratch: &mut Scratch,
+) -> Result<ImageCorners, BoardError> {
     let Scratch {
         integral: scratch,
         edge_points: pts,
     } = scratch;
-    let (w, h) = (map.width as usize, map.height as usize);
-    // Integral image of the dark mask.
+    let (w, h) = (map.width(), map.height());
+    let dark = Class::DarkSquare as u8;
+    // Rough corners on every fourth pixel of every fourth row (a sixteenth
+    // of the frame): the integral image of that quarter-resolution dark mask.
+    const S: usize = 4;
+    let (hw, hh) = (w / S, h / S);
     scratch.clear();
-    scratch.resize((w + 1) * (h + 1), 0);
-    for y in 0..h {
+    scratch.resize((hw + 1) * (hh + 1), 0);
+    for y in 0..hh {
         let mut row = 0u32;
-        for x in 0..w {
-            row += (map.classes[y * w + x] == Class::DarkSquare as u8) as u32;
-            scratch[(y + 1) * (w + 1) + x + 1] = scratch[y * (w + 1) + x + 1] + row;
+        for x in 0..hw {
+            row += (map.class_u8(S * x, S * y) == dark) as u32;
+            scratch[(y + 1) * (hw + 1) + x + 1] = scratch[y * (hw + 1) + x + 1] + row;
         }
     }
     let ii = &*scratch;
-    let solid = |x: usize, y: usize| -> bool {
-        if x < 2 || y < 2 || x + 3 > w || y + 3 > h {
-            return false;
-        }
-        let (x0, y0, x1, y1) = (x - 2, y - 2, x + 3, y + 3);
-        let s = ii[y1 * (w + 1) + x1] + ii[y0 * (w + 1) + x0]
-            - ii[y0 * (w + 1) + x1]
-            - ii[y1 * (w + 1) + x0];
-        s >= 20 && map.classes[y * w + x] == Class::DarkSquare as u8
+    let block = |x: usize, y: usize| -> u32 {
+        // The 3×3 quarter-resolution block around (x, y): 12×12 pixels.
+        let (x0, y0, x1, y1) = (x - 1, y - 1, x + 2, y + 2);
+        ii[y1 * (hw + 1) + x1] + ii[y0 * (hw + 1) + x0]
+            - ii[y0 * (hw + 1) + x1]
+            - ii[y1 * (hw + 1) + x0]
     };
     let mut best = [(i64::MAX, 0usize, 0usize); 4];
     let mut count = 0usize;
-    for y in 2..h.saturating_sub(2) {
-        for x in 2..w.saturating_sub(2) {
-            if map.classes[y * w + x] != Class::DarkSquare as u8 || !solid(x, y) {
+    for y in 1..hh.saturating_sub(1) {
+        for x in 1..hw.saturating_sub(1) {
+            if ii[(y + 1) * (hw + 1) + x + 1]
+                - ii[(y + 1) * (hw + 1) + x]
+                - ii[y * (hw + 1) + x + 1]
+                + ii[y * (hw + 1) + x]
+                == 0
+                || block(x, y) < 8
+            {
                 continue;
             }
             count += 1;
-            let (xi, yi) = (x as i64, y as i64);
+            let (xi, yi) = ((S * x) as i64, (S * y) as i64);
             let keys = [xi + yi, -xi + yi, -xi - yi, xi - yi]; // TL, TR, BR, BL: minimise
             for (k, key) in keys.iter().enumerate() {
                 if *key < best[k].0 {
-                    best[k] = (*key, x, y);
+                    best[k] = (*key, S * x, S * y);
                 }
             }
         }
     }
-    let min = 200;
+    let min = 13;
     if count < min {
-        return Err(BoardError::NoFrame { min });
+        return Err(BoardError::NoFrame { min: min * S * S });
+    }
+    // Full resolution from here: a pixel is solid when it and 20 of the
+    // 25 pixels of its 5×5 block are dark-square class.
+    let mut solid = |x: usize, y: usize| -> bool {
+        if x < 2 || y < 2 || x + 3 > w || y + 3 > h || map.class_u8(x, y) != dark {
+            return false;
+        }
+        let mut n = 0;
+        for yy in y - 2..y + 3 {
+            for xx in x - 2..x + 3 {
+                n += (map.class_u8(xx, yy) == dark) as u32;
+            }
+        }
+        n >= 20
+    };
+    // The extreme solid pixels near each rough corner.
+    for (k, b) in best.iter_mut().enumerate() {
+        let (cx, cy) = (b.1, b.2);
+        let mut found = None;
+        for y in cy.saturating_sub(S + 2)..(cy + S + 3).min(h) {
+            for x in cx.saturating_sub(S + 2)..(cx + S + 3).min(w) {
+                let (xi, yi) = (x as i64, y as i64);
+                let key = [xi + yi, -xi + yi, -xi - yi, xi - yi][k];
+                if found.is_none_or(|(bk, _, _)| key < bk) && solid(x, y) {
+                    found = Some((key, x, y));
+                }
+            }
+        }
+        if let Some(f) = found {
+            *b = f;
+        }
     }
     let rough: [Point2<f64>; 4] = best.map(|(_, x, y)| Point2::new(x as f64 + 0.5, y as f64 + 0.5));
     // Refine: fit a line to each side's outer edge.
@@ -163,7 +204,7 @@ pub fn find_corners(map: &ClassMap, scratch: &mut Scratch) -> Result<ImageCorner
         // Outward normal (image y down; corners run clockwise on screen).
         let n = nalgebra::Vector2::new(t.y, -t.x);
         pts.clear();
-        let samples = (len as usize).min(400);
+        let samples = (len as usize).min(100);
         for k in 0..samples {
             let s = 0.1 + 0.8 * k as f64 / samples as f64;
             let base = a + along * s;
@@ -374,23 +415,53 @@ impl Window {
     }
 
     /// Evidence of the square at (file, rank) under a homography.
-    pub fn evidence(
+    pub fn evidence<C: PixelClasses>(
         &self,
-        map: &ClassMap,
+        map: &mut C,
         h: &Homography,
         file: usize,
         rank: usize,
     ) -> SquareEvidence {
+        self.evidence_with(map, h, &self.offsets(h), file, rank)
+    }
+
+    /// The window's points through the linear part of `h`: the image of a
+    /// point is then `h(centre) + offset` in projective coordinates, exact.
+    fn offsets(&self, h: &Homography) -> Vec<[f64; 3]> {
+        let m = &h.0;
+        self.points
+            .iter()
+            .map(|(p, _)| {
+                [
+                    m[(0, 0)] * p[0] + m[(0, 1)] * p[1],
+                    m[(1, 0)] * p[0] + m[(1, 1)] * p[1],
+                    m[(2, 0)] * p[0] + m[(2, 1)] * p[1],
+                ]
+            })
+            .collect()
+    }
+
+    fn evidence_with<C: PixelClasses>(
+        &self,
+        map: &mut C,
+        h: &Homography,
+        offsets: &[[f64; 3]],
+        file: usize,
+        rank: usize,
+    ) -> SquareEvidence {
         let (cx, cy) = (file as f64 + 0.5, rank as f64 + 0.5);
+        let base = h.0 * Vector3::new(cx, cy, 1.0);
+        let (w, hgt) = (map.width() as f64, map.height() as f64);
         let mut e = SquareEvidence::default();
         let mut seen = 0.0;
-        for (p, wgt) in &self.points {
-            let [x, y] = h.apply([cx + p[0], cy + p[1]]);
-            if x < 0.0 || y < 0.0 || x >= map.width as f64 || y >= map.height as f64 {
+        for ((_, wgt), o) in self.points.iter().zip(offsets) {
+            let z = base.z + o[2];
+            let (x, y) = ((base.x + o[0]) / z, (base.y + o[1]) / z);
+            if x < 0.0 || y < 0.0 || x >= w || y >= hgt {
                 continue;
             }
             seen += wgt;
-            match map.at(x as u32, y as u32) {
+            match map.class_at(x as usize, y as usize) {
                 Class::LightPiece => e.light += wgt,
                 Class::DarkPiece => e.dark += wgt,
                 Class::Other => e.other += wgt,
@@ -407,17 +478,18 @@ impl Window {
 
 /// Reads the 8×8 occupancy: a square is occupied when its piece share exceeds
 /// `occupied_threshold`; the colour is the larger share.
-pub fn occupancy(
-    map: &ClassMap,
+pub fn occupancy<C: PixelClasses>(
+    mut map: C,
     h: &Homography,
     window: &Window,
     occupied_threshold: f64,
 ) -> (Occupancy, [[SquareEvidence; 8]; 8]) {
     let mut o = Occupancy::empty();
     let mut ev = [[SquareEvidence::default(); 8]; 8];
+    let offsets = window.offsets(h);
     for (rank, row) in ev.iter_mut().enumerate() {
         for (file, cell) in row.iter_mut().enumerate() {
-            let e = window.evidence(map, h, file, rank);
+            let e = window.evidence_with(&mut map, h, &offsets, file, rank);
             *cell = e;
             if e.light + e.dark > occupied_threshold {
                 o.0[rank][file] = if e.light >= e.dark {

@@ -204,6 +204,16 @@ impl Classifier {
         Class::from_u8(self.lut[lut_index(rgb)])
     }
 
+    /// Classifies the pixels of `out` not classified yet (a [`LazyClasses`]
+    /// cache) from their RGB8 buffer.
+    pub fn complete(&self, rgb: &[u8], out: &mut [u8]) {
+        for (c, p) in out.iter_mut().zip(rgb.chunks_exact(3)) {
+            if *c == UNKNOWN {
+                *c = self.lut[lut_index([p[0], p[1], p[2]])];
+            }
+        }
+    }
+
     /// Classifies a whole RGB8 buffer into `out` (one class byte per pixel).
     pub fn classify_into(&self, rgb: &[u8], out: &mut Vec<u8>) {
         out.clear();
@@ -220,6 +230,89 @@ fn lut_index(rgb: [u8; 3]) -> usize {
     ((rgb[0] as usize >> s) << (2 * LUT_BITS))
         | ((rgb[1] as usize >> s) << LUT_BITS)
         | (rgb[2] as usize >> s)
+}
+
+/// Where a layer reads pixel classes from: a whole [`ClassMap`], or
+/// [`LazyClasses`] that classify a pixel only when a layer asks for it.
+pub trait PixelClasses {
+    fn width(&self) -> usize;
+    fn height(&self) -> usize;
+    /// The class byte of pixel (x, y) (inside the image).
+    fn class_u8(&mut self, x: usize, y: usize) -> u8;
+    #[inline]
+    fn class_at(&mut self, x: usize, y: usize) -> Class {
+        Class::from_u8(self.class_u8(x, y))
+    }
+}
+
+impl PixelClasses for &ClassMap {
+    fn width(&self) -> usize {
+        self.width as usize
+    }
+    fn height(&self) -> usize {
+        self.height as usize
+    }
+    #[inline]
+    fn class_u8(&mut self, x: usize, y: usize) -> u8 {
+        self.classes[y * self.width as usize + x]
+    }
+}
+
+/// Not classified yet (in a [`LazyClasses`] cache).
+const UNKNOWN: u8 = 0xFF;
+
+/// A frame's classes computed on demand, each pixel at most once: the
+/// board layer looks at a sparse grid and along the frame's edges, the
+/// occupancy layer at 64 small windows — a few percent of the pixels.
+pub struct LazyClasses<'a> {
+    rgb: &'a [u8],
+    width: usize,
+    height: usize,
+    classifier: &'a Classifier,
+    cache: &'a mut Vec<u8>,
+}
+
+impl<'a> LazyClasses<'a> {
+    /// Classes of an RGB8 frame of `width` × `height`; `cache` is reused
+    /// from frame to frame.
+    pub fn new(
+        rgb: &'a [u8],
+        width: usize,
+        height: usize,
+        classifier: &'a Classifier,
+        cache: &'a mut Vec<u8>,
+    ) -> LazyClasses<'a> {
+        cache.clear();
+        cache.resize(width * height, UNKNOWN);
+        LazyClasses {
+            rgb,
+            width,
+            height,
+            classifier,
+            cache,
+        }
+    }
+}
+
+impl PixelClasses for &mut LazyClasses<'_> {
+    fn width(&self) -> usize {
+        self.width
+    }
+    fn height(&self) -> usize {
+        self.height
+    }
+    #[inline]
+    fn class_u8(&mut self, x: usize, y: usize) -> u8 {
+        let i = y * self.width + x;
+        let c = self.cache[i];
+        if c != UNKNOWN {
+            return c;
+        }
+        let p = &self.rgb[i * 3..i * 3 + 3];
+        let c = self.classifier.lut[lut_index([p[0], p[1], p[2]])];
+        self.cache[i] = c;
+        c
+    }
 }
 
 /// A classified frame: one class per pixel.

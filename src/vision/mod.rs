@@ -27,7 +27,7 @@ use image::RgbImage;
 
 use board::{BoardError, Homography, ImageCorners, Occupancy, SquareEvidence, Window};
 use calibration::VisionCalibration;
-use classify::{ClassMap, Classifier};
+use classify::{ClassMap, Classifier, LazyClasses};
 
 /// Why a frame could not be read.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -71,8 +71,20 @@ impl Vision {
         }
     }
 
-    /// The class map of the last analysed frame.
-    pub fn class_map(&self) -> &ClassMap {
+    /// The whole class map of `frame`, the frame last analysed (the paper's
+    /// Figure 3; `analyse` itself classifies only the pixels it reads).
+    pub fn class_map(&mut self, frame: &RgbImage) -> &ClassMap {
+        let (w, h) = frame.dimensions();
+        if self.map.width != w || self.map.height != h || self.map.classes.len() != (w * h) as usize
+        {
+            self.map.width = w;
+            self.map.height = h;
+            self.classifier
+                .classify_into(frame.as_raw(), &mut self.map.classes);
+        } else {
+            self.classifier
+                .complete(frame.as_raw(), &mut self.map.classes);
+        }
         &self.map
     }
 
@@ -90,9 +102,14 @@ impl Vision {
         }
         self.map.width = w;
         self.map.height = h;
-        self.classifier
-            .classify_into(frame.as_raw(), &mut self.map.classes);
-        let corners = board::find_corners(&self.map, &mut self.scratch)?;
+        let mut classes = LazyClasses::new(
+            frame.as_raw(),
+            w as usize,
+            h as usize,
+            &self.classifier,
+            &mut self.map.classes,
+        );
+        let corners = board::find_corners(&mut classes, &mut self.scratch)?;
         let homography = board::board_homography(
             &corners,
             self.calibration.orientation(),
@@ -100,7 +117,7 @@ impl Vision {
         )
         .ok_or(BoardError::Implausible { sides: [0.0; 4] })?;
         let (occupancy, evidence) = board::occupancy(
-            &self.map,
+            &mut classes,
             &homography,
             &self.window,
             self.calibration.occupied_threshold,
