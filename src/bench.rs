@@ -57,6 +57,12 @@ pub struct BenchReport {
     pub game_plies: usize,
     /// Where its wall time went.
     pub game_wall_breakdown: Option<crate::game::WallBreakdown>,
+    /// Processor time of that game (every thread, the renderer's included), s.
+    pub game_cpu_s: Option<f64>,
+    /// Default 60-ply games one core plays in an hour: 3600 / `game_cpu_s`.
+    pub campaign_games_per_core_hour: Option<f64>,
+    /// Share of the game's wall time spent rendering camera frames.
+    pub game_render_share: Option<f64>,
     /// The same game software-in-the-loop: `twin serve --protocol ssc32
     /// --speed 10` in one process, `play` over its pseudo-terminal, HTTP
     /// camera and person in another (wall seconds of the `play` process).
@@ -90,7 +96,9 @@ pub fn run(scene: &Scene, scene_path: &std::path::Path) -> Result<BenchReport, S
         "placement",
         placement(scene, 200).and_then(Placement::checked),
     );
+    let cpu0 = cpu_seconds();
     let g = take(f, "game", default_game(scene));
+    let game_cpu_s = cpu_seconds() - cpu0;
     let sitl = g.as_ref().and_then(|g| {
         let moves: Vec<String> = g.moves.iter().map(|m| m.uci.clone()).collect();
         take(f, "sitl", sitl_game(scene_path, &moves))
@@ -149,6 +157,9 @@ pub fn run(scene: &Scene, scene_path: &std::path::Path) -> Result<BenchReport, S
         game_sim_to_wall: Some(g.sim_to_wall),
         game_plies: g.plies,
         game_wall_breakdown: Some(g.wall_breakdown),
+        game_cpu_s: Some(game_cpu_s),
+        campaign_games_per_core_hour: Some(3600.0 / game_cpu_s.max(1e-9)),
+        game_render_share: Some(g.wall_breakdown.render_s / g.wall_seconds.max(1e-9)),
         sitl_game_wall_s: Some(sitl.wall_s),
         sitl_plies: sitl.plies,
         sitl_speed: SITL_SPEED,
@@ -548,6 +559,18 @@ fn default_game(scene: &Scene) -> Result<crate::game::Report, String> {
         ));
     }
     Ok(r)
+}
+
+/// Processor time this process has used, user and system, every thread.
+fn cpu_seconds() -> f64 {
+    // SAFETY: getrusage writes one plain struct.
+    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+    // SAFETY: a valid pointer to that struct.
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut u) } != 0 {
+        return f64::NAN;
+    }
+    let t = |v: libc::timeval| v.tv_sec as f64 + v.tv_usec as f64 * 1e-6;
+    t(u.ru_utime) + t(u.ru_stime)
 }
 
 /// The twin's speed factor in the SITL game.

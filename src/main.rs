@@ -1129,6 +1129,16 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                         report.game_plies
                     );
                 }
+                if let (Some(g), Some(c), Some(r)) = (
+                    report.campaign_games_per_core_hour,
+                    report.game_cpu_s,
+                    report.game_render_share,
+                ) {
+                    println!(
+                        "campaign_games_per_core_hour {g:.0}  ({c:.1} s of processor per game, {:.0} % of its wall time rendering)",
+                        100.0 * r
+                    );
+                }
                 if let (Some(w), Some(p)) =
                     (report.sitl_game_wall_s, report.sitl_max_placement_error_mm)
                 {
