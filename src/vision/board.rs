@@ -87,7 +87,6 @@ pub enum BoardError {
 /// Buffers reused from frame to frame by [`find_corners`].
 #[derive(Debug, Clone, Default)]
 pub struct Scratch {
-    integral: Vec<u32>,
     edge_points: Vec<Point2<f64>>,
 }
 
@@ -104,64 +103,30 @@ pub fn find_corners<C: PixelClasses>(
     mut map: C,
     scratch: &mut Scratch,
 ) -> Result<ImageCorners, BoardError> {
-    let Scratch {
-        integral: scratch,
-        edge_points: pts,
-    } = scratch;
+    let Scratch { edge_points: pts } = scratch;
     let (w, h) = (map.width(), map.height());
     let dark = Class::DarkSquare as u8;
-    // Rough corners on every fourth pixel of every fourth row (a sixteenth
-    // of the frame): the integral image of that quarter-resolution dark mask.
+    // Is there a frame at all? Dark pixels on every fourth pixel of every
+    // fourth row (a sixteenth of the frame) stand for 16 pixels each.
     const S: usize = 4;
-    let (hw, hh) = (w / S, h / S);
-    scratch.clear();
-    scratch.resize((hw + 1) * (hh + 1), 0);
-    for y in 0..hh {
-        let mut row = 0u32;
-        for x in 0..hw {
-            row += (map.class_u8(S * x, S * y) == dark) as u32;
-            scratch[(y + 1) * (hw + 1) + x + 1] = scratch[y * (hw + 1) + x + 1] + row;
-        }
-    }
-    let ii = &*scratch;
-    let block = |x: usize, y: usize| -> u32 {
-        // The 3×3 quarter-resolution block around (x, y): 12×12 pixels.
-        let (x0, y0, x1, y1) = (x - 1, y - 1, x + 2, y + 2);
-        ii[y1 * (hw + 1) + x1] + ii[y0 * (hw + 1) + x0]
-            - ii[y0 * (hw + 1) + x1]
-            - ii[y1 * (hw + 1) + x0]
-    };
-    let mut best = [(i64::MAX, 0usize, 0usize); 4];
-    let mut count = 0usize;
-    for y in 1..hh.saturating_sub(1) {
-        for x in 1..hw.saturating_sub(1) {
-            if ii[(y + 1) * (hw + 1) + x + 1]
-                - ii[(y + 1) * (hw + 1) + x]
-                - ii[y * (hw + 1) + x + 1]
-                + ii[y * (hw + 1) + x]
-                == 0
-                || block(x, y) < 8
-            {
-                continue;
-            }
-            count += 1;
-            let (xi, yi) = ((S * x) as i64, (S * y) as i64);
-            let keys = [xi + yi, -xi + yi, -xi - yi, xi - yi]; // TL, TR, BR, BL: minimise
-            for (k, key) in keys.iter().enumerate() {
-                if *key < best[k].0 {
-                    best[k] = (*key, S * x, S * y);
-                }
+    let mut grid_dark: Vec<(i64, i64)> = Vec::new();
+    for y in (0..h).step_by(S) {
+        for x in (0..w).step_by(S) {
+            if map.class_u8_once(x, y) == dark {
+                grid_dark.push((x as i64, y as i64));
             }
         }
     }
-    let min = 13;
-    if count < min {
-        return Err(BoardError::NoFrame { min: min * S * S });
+    let dark_seen = grid_dark.len();
+    let min = 200;
+    if dark_seen * S * S < min {
+        return Err(BoardError::NoFrame { min });
     }
-    // Full resolution from here: a pixel is solid when it and 20 of the
-    // 25 pixels of its 5×5 block are dark-square class.
-    let mut solid = |x: usize, y: usize| -> bool {
-        if x < 2 || y < 2 || x + 3 > w || y + 3 > h || map.class_u8(x, y) != dark {
+    // A pixel is solid when it and 20 of the 25 pixels of its 5×5 block
+    // are dark-square class (specks of noise are not).
+    fn block_solid<C: PixelClasses>(map: &mut C, x: usize, y: usize, dark: u8) -> bool {
+        let (w, h) = (map.width(), map.height());
+        if x < 2 || y < 2 || x + 3 > w || y + 3 > h || map.class_u8_once(x, y) != dark {
             return false;
         }
         let mut n = 0;
@@ -171,24 +136,153 @@ pub fn find_corners<C: PixelClasses>(
             }
         }
         n >= 20
-    };
-    // The extreme solid pixels near each rough corner.
-    for (k, b) in best.iter_mut().enumerate() {
-        let (cx, cy) = (b.1, b.2);
-        let mut found = None;
-        for y in cy.saturating_sub(S + 2)..(cy + S + 3).min(h) {
-            for x in cx.saturating_sub(S + 2)..(cx + S + 3).min(w) {
-                let (xi, yi) = (x as i64, y as i64);
-                let key = [xi + yi, -xi + yi, -xi - yi, xi - yi][k];
-                if found.is_none_or(|(bk, _, _)| key < bk) && solid(x, y) {
-                    found = Some((key, x, y));
+    }
+    // The first solid pixel of row y within x0..=x1 (from x1 down when backwards).
+    fn first_solid<C: PixelClasses>(
+        map: &mut C,
+        y: usize,
+        x0: usize,
+        x1: usize,
+        backwards: bool,
+        dark: u8,
+    ) -> Option<usize> {
+        let (mut lo, mut hi) = (x0, x1);
+        while lo <= hi {
+            let x = map.find_in_row(y, lo, hi, backwards, dark)?;
+            if block_solid(map, x, y, dark) {
+                return Some(x);
+            }
+            if backwards {
+                if x == 0 {
+                    return None;
                 }
+                hi = x - 1;
+            } else {
+                lo = x + 1;
             }
         }
-        if let Some(f) = found {
-            *b = f;
+        None
+    }
+    // The extreme solid pixels along the image diagonals (what a raster
+    // scan of every pixel would find, ties to the smaller y): rows scanned
+    // from each image corner's side, each row only as far as it could still
+    // beat the best so far, so only the pixels outside the frame's corners
+    // are looked at, in memory order.
+    let (x_lo, x_hi, y_lo, y_hi) = (2i64, w as i64 - 3, 2i64, h as i64 - 3);
+    if x_hi < x_lo || y_hi < y_lo {
+        return Err(BoardError::NoFrame { min });
+    }
+    // A bound for each scan: the best-keyed dark grid pixels that are solid
+    // (a real solid pixel, so the scans below stay exact; none: no bound).
+    let bound = |map: &mut C, key: &dyn Fn(i64, i64) -> i64| -> Option<i64> {
+        let mut few: Vec<(i64, i64, i64)> = Vec::with_capacity(17);
+        for &(x, y) in &grid_dark {
+            let k = key(x, y);
+            if few.len() < 16 || k < few[few.len() - 1].0 {
+                let at = few.partition_point(|c| c.0 <= k);
+                few.insert(at, (k, x, y));
+                few.truncate(16);
+            }
+        }
+        few.iter()
+            .find(|(_, x, y)| block_solid(map, *x as usize, *y as usize, dark))
+            .map(|c| c.0)
+    };
+    let bounds = [
+        bound(&mut map, &|x, y| x + y),
+        bound(&mut map, &|x, y| y - x),
+        bound(&mut map, &|x, y| -(x + y)),
+        bound(&mut map, &|x, y| x - y),
+    ];
+    let mut tl: Option<(i64, usize, usize)> = None; // min x + y
+    for y in y_lo..=y_hi {
+        let end = match (tl, bounds[0]) {
+            (Some((k, _, _)), _) => (k - y - 1).min(x_hi),
+            (None, Some(k)) => (k - y).min(x_hi),
+            (None, None) => x_hi,
+        };
+        if end < x_lo {
+            break;
+        }
+        if let Some(x) = first_solid(
+            &mut map,
+            y as usize,
+            x_lo as usize,
+            end as usize,
+            false,
+            dark,
+        ) {
+            tl = Some((x as i64 + y, x, y as usize));
         }
     }
+    let mut tr: Option<(i64, usize, usize)> = None; // min y − x
+    for y in y_lo..=y_hi {
+        let start = match (tr, bounds[1]) {
+            (Some((k, _, _)), _) => (y - k + 1).max(x_lo),
+            (None, Some(k)) => (y - k).max(x_lo),
+            (None, None) => x_lo,
+        };
+        if start > x_hi {
+            break;
+        }
+        if let Some(x) = first_solid(
+            &mut map,
+            y as usize,
+            start as usize,
+            x_hi as usize,
+            true,
+            dark,
+        ) {
+            tr = Some((y - x as i64, x, y as usize));
+        }
+    }
+    let mut br: Option<(i64, usize, usize)> = None; // max x + y (ties: smaller y)
+    for y in (y_lo..=y_hi).rev() {
+        let start = match (br, bounds[2]) {
+            (Some((k, _, _)), _) => (k - y).max(x_lo),
+            (None, Some(k)) => (-k - y).max(x_lo),
+            (None, None) => x_lo,
+        };
+        if start > x_hi {
+            break;
+        }
+        if let Some(x) = first_solid(
+            &mut map,
+            y as usize,
+            start as usize,
+            x_hi as usize,
+            true,
+            dark,
+        ) {
+            br = Some((x as i64 + y, x, y as usize));
+        }
+    }
+    let mut bl: Option<(i64, usize, usize)> = None; // min x − y (ties: smaller y)
+    for y in (y_lo..=y_hi).rev() {
+        let end = match (bl, bounds[3]) {
+            (Some((k, _, _)), _) => (k + y).min(x_hi),
+            (None, Some(k)) => (k + y).min(x_hi),
+            (None, None) => x_hi,
+        };
+        if end < x_lo {
+            break;
+        }
+        if let Some(x) = first_solid(
+            &mut map,
+            y as usize,
+            x_lo as usize,
+            end as usize,
+            false,
+            dark,
+        ) {
+            bl = Some((x as i64 - y, x, y as usize));
+        }
+    }
+    let (Some(tl), Some(tr), Some(br), Some(bl)) = (tl, tr, br, bl) else {
+        return Err(BoardError::NoFrame { min });
+    };
+    let [tl, tr, br, bl] = [tl, tr, br, bl].map(|(_, x, y)| (x, y));
+    let best = [tl, tr, br, bl].map(|(x, y)| (0i64, x, y));
     let rough: [Point2<f64>; 4] = best.map(|(_, x, y)| Point2::new(x as f64 + 0.5, y as f64 + 0.5));
     // Refine: fit a line to each side's outer edge.
     let mut lines = [(Point2::origin(), nalgebra::Vector2::zeros()); 4];
@@ -204,7 +298,7 @@ pub fn find_corners<C: PixelClasses>(
         // Outward normal (image y down; corners run clockwise on screen).
         let n = nalgebra::Vector2::new(t.y, -t.x);
         pts.clear();
-        let samples = (len as usize).min(100);
+        let samples = (len as usize).min(400);
         for k in 0..samples {
             let s = 0.1 + 0.8 * k as f64 / samples as f64;
             let base = a + along * s;
@@ -216,7 +310,7 @@ pub fn find_corners<C: PixelClasses>(
                 if px < 0.0 || py < 0.0 || px as usize >= w || py as usize >= h {
                     continue;
                 }
-                if solid(px as usize, py as usize) {
+                if block_solid(&mut map, px as usize, py as usize, dark) {
                     // The first "solid" pixel centre lies 1.5 px inside the edge
                     // (its 5×5 block needs four dark rows).
                     found = Some(Point2::new(px + 0.5, py + 0.5) + n * 1.5);

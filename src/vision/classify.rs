@@ -243,6 +243,27 @@ pub trait PixelClasses {
     fn class_at(&mut self, x: usize, y: usize) -> Class {
         Class::from_u8(self.class_u8(x, y))
     }
+    /// The class byte of a pixel read once (not worth remembering).
+    #[inline]
+    fn class_u8_once(&mut self, x: usize, y: usize) -> u8 {
+        self.class_u8(x, y)
+    }
+    /// The first x in `x0..=x1` of row `y` (from `x1` down when `backwards`)
+    /// whose class is `class`.
+    fn find_in_row(
+        &mut self,
+        y: usize,
+        x0: usize,
+        x1: usize,
+        backwards: bool,
+        class: u8,
+    ) -> Option<usize> {
+        if backwards {
+            (x0..=x1).rev().find(|x| self.class_u8_once(*x, y) == class)
+        } else {
+            (x0..=x1).find(|x| self.class_u8_once(*x, y) == class)
+        }
+    }
 }
 
 impl PixelClasses for &ClassMap {
@@ -312,6 +333,32 @@ impl PixelClasses for &mut LazyClasses<'_> {
         let c = self.classifier.lut[lut_index([p[0], p[1], p[2]])];
         self.cache[i] = c;
         c
+    }
+    #[inline]
+    fn class_u8_once(&mut self, x: usize, y: usize) -> u8 {
+        let i = (y * self.width + x) * 3;
+        let p = &self.rgb[i..i + 3];
+        self.classifier.lut[lut_index([p[0], p[1], p[2]])]
+    }
+    fn find_in_row(
+        &mut self,
+        y: usize,
+        x0: usize,
+        x1: usize,
+        backwards: bool,
+        class: u8,
+    ) -> Option<usize> {
+        if x0 > x1 || x1 >= self.width {
+            return None;
+        }
+        let row = &self.rgb[(y * self.width + x0) * 3..(y * self.width + x1 + 1) * 3];
+        let lut = &self.classifier.lut;
+        let hit = |p: &[u8]| lut[lut_index([p[0], p[1], p[2]])] == class;
+        if backwards {
+            row.chunks_exact(3).rposition(hit).map(|i| x0 + i)
+        } else {
+            row.chunks_exact(3).position(hit).map(|i| x0 + i)
+        }
     }
 }
 
