@@ -16,6 +16,7 @@
 use crate::robot::calibration::RobotCalibration;
 use crate::robot::driver::{DriverError, ServoDriver};
 use crate::robot::telemetry::Tracked;
+use crate::vision::board::SquareEvidence;
 
 use super::Loop;
 
@@ -27,6 +28,34 @@ pub const ARM_MARGIN_MM: f64 = 30.0;
 pub const INTRUDER_SHARE: f64 = 0.25;
 /// Longest wait for the board to clear, seconds of sim time.
 pub const CLEAR_TIMEOUT_S: f64 = 60.0;
+/// A single square this covered by something unknown is an intruder even
+/// with no covered neighbour.
+pub const SINGLE_SQUARE_SHARE: f64 = 0.5;
+
+/// Whether the evidence shows something over the board beyond the arm's
+/// squares: a square with more than [`INTRUDER_SHARE`] of unknown colour
+/// beside another such square (sharing an edge: a hand or an arm covers a
+/// patch of squares), or one
+/// square more than [`SINGLE_SQUARE_SHARE`] covered. Scattered squares a
+/// little off their colours — what a change of light or exposure does to
+/// the whole board at once — are not an intruder.
+pub fn intruder(evidence: &[[SquareEvidence; 8]; 8], arm: &[[bool; 8]; 8]) -> bool {
+    let over = |r: i32, f: i32, share: f64| {
+        (0..8).contains(&r)
+            && (0..8).contains(&f)
+            && !arm[r as usize][f as usize]
+            && evidence[r as usize][f as usize].other > share
+    };
+    (0..8).any(|r| {
+        (0..8).any(|f| {
+            over(r, f, SINGLE_SQUARE_SHARE)
+                || (over(r, f, INTRUDER_SHARE)
+                    && [(0, 1), (1, 0), (0, -1), (-1, 0)]
+                        .iter()
+                        .any(|(dr, df)| over(r + dr, f + df, INTRUDER_SHARE)))
+        })
+    })
+}
 
 /// The guarded driver: the twin's driver, with eyes.
 pub(crate) struct GuardedDriver<'a> {
@@ -118,8 +147,7 @@ impl<'a> GuardedDriver<'a> {
             return Ok(false);
         };
         let arm = self.arm_squares();
-        Ok(!(0..8)
-            .any(|r| (0..8).any(|f| !arm[r][f] && reading.evidence[r][f].other > INTRUDER_SHARE)))
+        Ok(!intruder(&reading.evidence, &arm))
     }
 
     fn wait_until_clear(&mut self) -> Result<(), DriverError> {
@@ -164,5 +192,51 @@ impl ServoDriver for GuardedDriver<'_> {
     }
     fn pause(&mut self, seconds: f64) -> Result<(), DriverError> {
         self.lp.table.port().pause(seconds)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn board(covered: &[(usize, usize, f64)]) -> [[SquareEvidence; 8]; 8] {
+        let mut e = [[SquareEvidence::default(); 8]; 8];
+        for (f, r, share) in covered {
+            e[*r][*f].other = *share;
+        }
+        e
+    }
+
+    #[test]
+    fn a_patch_of_covered_squares_is_an_intruder_scattered_ones_are_light() {
+        let no_arm = [[false; 8]; 8];
+        // What a hand reaching in at 70 mm looks like (measured in the twin).
+        let hand = board(&[
+            (1, 0, 0.87),
+            (2, 0, 0.98),
+            (1, 1, 0.87),
+            (2, 1, 1.0),
+            (1, 2, 0.48),
+        ]);
+        assert!(intruder(&hand, &no_arm));
+        // What a dim frame's exposure did to seven empty squares (measured):
+        // none beside another, none much covered.
+        let dim = board(&[
+            (1, 0, 0.31),
+            (4, 1, 0.25),
+            (7, 2, 0.30),
+            (0, 3, 0.28),
+            (6, 5, 0.31),
+            (3, 6, 0.32),
+            (2, 7, 0.26),
+        ]);
+        assert!(!intruder(&dim, &no_arm));
+        // One square mostly covered, or two side by side a little.
+        assert!(intruder(&board(&[(4, 4, 0.7)]), &no_arm));
+        assert!(intruder(&board(&[(4, 4, 0.3), (4, 5, 0.3)]), &no_arm));
+        // The arm's own squares never count.
+        let mut arm = [[false; 8]; 8];
+        arm[4][4] = true;
+        assert!(!intruder(&board(&[(4, 4, 0.9)]), &arm));
     }
 }
