@@ -9,9 +9,9 @@
 //! units per frame², trapezoidal profiles (triangular when short), and a
 //! coordinated move stretches every servo's profile to the slowest.
 //!
-//! The twin's simulated box ([`crate::sim::controller`]) runs the same
-//! profiles frame by frame; [`resolve`] is the one reading of a native
-//! command both use.
+//! The twin's own simulated box runs the same profiles frame by frame;
+//! [`resolve`] is the one reading of a native command both use (robot
+//! control never imports the twin: the twin imports this).
 
 use crate::robot::robix::parser::{Command, Limit, MoveOp, Param, Pos, Power, Servos};
 
