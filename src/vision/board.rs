@@ -90,6 +90,40 @@ pub struct Scratch {
     edge_points: Vec<Point2<f64>>,
 }
 
+/// How the extreme solid pixel of one image corner is searched: its key
+/// (smaller is more extreme; ±x ± y), rows from the bottom up or the top
+/// down, each row from its right or left end.
+struct CornerScan {
+    key: fn(i64, i64) -> i64,
+    bottom_up: bool,
+    from_right: bool,
+}
+
+/// Top-left (min x + y), top-right (min y − x), bottom-right (max x + y),
+/// bottom-left (min x − y).
+const CORNER_SCANS: [CornerScan; 4] = [
+    CornerScan {
+        key: |x, y| x + y,
+        bottom_up: false,
+        from_right: false,
+    },
+    CornerScan {
+        key: |x, y| y - x,
+        bottom_up: false,
+        from_right: true,
+    },
+    CornerScan {
+        key: |x, y| -(x + y),
+        bottom_up: true,
+        from_right: true,
+    },
+    CornerScan {
+        key: |x, y| x - y,
+        bottom_up: true,
+        from_right: false,
+    },
+];
+
 /// Finds the frame's outer corners in a class map.
 ///
 /// A pixel counts when it and most of its 5×5 neighbourhood are dark-square
@@ -189,99 +223,57 @@ pub fn find_corners<C: PixelClasses>(
             .map(|c| c.0)
     };
     let bounds = [
-        bound(&mut map, &|x, y| x + y),
-        bound(&mut map, &|x, y| y - x),
-        bound(&mut map, &|x, y| -(x + y)),
-        bound(&mut map, &|x, y| x - y),
+        bound(&mut map, &CORNER_SCANS[0].key),
+        bound(&mut map, &CORNER_SCANS[1].key),
+        bound(&mut map, &CORNER_SCANS[2].key),
+        bound(&mut map, &CORNER_SCANS[3].key),
     ];
-    let mut tl: Option<(i64, usize, usize)> = None; // min x + y
-    for y in y_lo..=y_hi {
-        let end = match (tl, bounds[0]) {
-            (Some((k, _, _)), _) => (k - y - 1).min(x_hi),
-            (None, Some(k)) => (k - y).min(x_hi),
-            (None, None) => x_hi,
+    let mut scan = |c: &CornerScan, bound: Option<i64>| -> Option<(usize, usize)> {
+        let mut best: Option<(i64, usize, usize)> = None;
+        let rows: Box<dyn Iterator<Item = i64>> = if c.bottom_up {
+            Box::new((y_lo..=y_hi).rev())
+        } else {
+            Box::new(y_lo..=y_hi)
         };
-        if end < x_lo {
-            break;
+        for y in rows {
+            // key(x, y) = ±x + key(0, y): the x range that can still beat
+            // the best (tie it, for the bound and for rows scanned upwards).
+            let (limit, strict) = match (best, bound) {
+                (Some((k, _, _)), _) => (k, !c.bottom_up),
+                (None, Some(k)) => (k, false),
+                (None, None) => (i64::MAX / 4, false),
+            };
+            let base = (c.key)(0, y);
+            let (x0, x1) = if c.from_right {
+                ((base - limit + strict as i64).max(x_lo), x_hi)
+            } else {
+                (x_lo, (limit - base - strict as i64).min(x_hi))
+            };
+            if x0 > x1 {
+                break;
+            }
+            if let Some(x) = first_solid(
+                &mut map,
+                y as usize,
+                x0 as usize,
+                x1 as usize,
+                c.from_right,
+                dark,
+            ) {
+                best = Some(((c.key)(x as i64, y), x, y as usize));
+            }
         }
-        if let Some(x) = first_solid(
-            &mut map,
-            y as usize,
-            x_lo as usize,
-            end as usize,
-            false,
-            dark,
-        ) {
-            tl = Some((x as i64 + y, x, y as usize));
-        }
-    }
-    let mut tr: Option<(i64, usize, usize)> = None; // min y − x
-    for y in y_lo..=y_hi {
-        let start = match (tr, bounds[1]) {
-            (Some((k, _, _)), _) => (y - k + 1).max(x_lo),
-            (None, Some(k)) => (y - k).max(x_lo),
-            (None, None) => x_lo,
-        };
-        if start > x_hi {
-            break;
-        }
-        if let Some(x) = first_solid(
-            &mut map,
-            y as usize,
-            start as usize,
-            x_hi as usize,
-            true,
-            dark,
-        ) {
-            tr = Some((y - x as i64, x, y as usize));
-        }
-    }
-    let mut br: Option<(i64, usize, usize)> = None; // max x + y (ties: smaller y)
-    for y in (y_lo..=y_hi).rev() {
-        let start = match (br, bounds[2]) {
-            (Some((k, _, _)), _) => (k - y).max(x_lo),
-            (None, Some(k)) => (-k - y).max(x_lo),
-            (None, None) => x_lo,
-        };
-        if start > x_hi {
-            break;
-        }
-        if let Some(x) = first_solid(
-            &mut map,
-            y as usize,
-            start as usize,
-            x_hi as usize,
-            true,
-            dark,
-        ) {
-            br = Some((x as i64 + y, x, y as usize));
-        }
-    }
-    let mut bl: Option<(i64, usize, usize)> = None; // min x − y (ties: smaller y)
-    for y in (y_lo..=y_hi).rev() {
-        let end = match (bl, bounds[3]) {
-            (Some((k, _, _)), _) => (k + y).min(x_hi),
-            (None, Some(k)) => (k + y).min(x_hi),
-            (None, None) => x_hi,
-        };
-        if end < x_lo {
-            break;
-        }
-        if let Some(x) = first_solid(
-            &mut map,
-            y as usize,
-            x_lo as usize,
-            end as usize,
-            false,
-            dark,
-        ) {
-            bl = Some((x as i64 - y, x, y as usize));
-        }
-    }
-    let (Some(tl), Some(tr), Some(br), Some(bl)) = (tl, tr, br, bl) else {
+        best.map(|(_, x, y)| (x, y))
+    };
+    let corners_found = [
+        scan(&CORNER_SCANS[0], bounds[0]),
+        scan(&CORNER_SCANS[1], bounds[1]),
+        scan(&CORNER_SCANS[2], bounds[2]),
+        scan(&CORNER_SCANS[3], bounds[3]),
+    ];
+    let [Some(tl), Some(tr), Some(br), Some(bl)] = corners_found else {
         return Err(BoardError::NoFrame { min });
     };
-    let [tl, tr, br, bl] = [tl, tr, br, bl].map(|(_, x, y)| (x, y));
     let best = [tl, tr, br, bl].map(|(x, y)| (0i64, x, y));
     let rough: [Point2<f64>; 4] = best.map(|(_, x, y)| Point2::new(x as f64 + 0.5, y as f64 + 0.5));
     // Refine: fit a line to each side's outer edge.
