@@ -110,7 +110,12 @@ struct Pty {
     path: String,
 }
 
-fn open_pty(baud: u32) -> anyhow::Result<Pty> {
+/// A fresh pseudo-terminal pair: the controller's end (master), the port's
+/// end (slave) and the port's path (what a host opens).
+///
+/// # Errors
+/// The system has no pseudo-terminal to give.
+pub fn pty_pair() -> std::io::Result<(OwnedFd, OwnedFd, String)> {
     let (mut master, mut slave) = (0, 0);
     // SAFETY: openpty writes two fds into the out-parameters; null name,
     // termios and winsize pointers are allowed.
@@ -124,22 +129,25 @@ fn open_pty(baud: u32) -> anyhow::Result<Pty> {
         )
     };
     if rc != 0 {
-        anyhow::bail!(
-            "cannot open a pseudo-terminal: {}",
-            std::io::Error::last_os_error()
-        );
+        return Err(std::io::Error::last_os_error());
     }
     // SAFETY: both fds are fresh from openpty and owned from here on.
     let (master, slave) = unsafe { (OwnedFd::from_raw_fd(master), OwnedFd::from_raw_fd(slave)) };
     // SAFETY: ttyname returns a pointer to a static C string, or null.
     let name = unsafe { libc::ttyname(slave.as_raw_fd()) };
     if name.is_null() {
-        anyhow::bail!("the pseudo-terminal has no name");
+        return Err(std::io::Error::other("the pseudo-terminal has no name"));
     }
     // SAFETY: not null, so a C string.
     let path = unsafe { std::ffi::CStr::from_ptr(name) }
         .to_string_lossy()
         .into_owned();
+    Ok((master, slave, path))
+}
+
+fn open_pty(baud: u32) -> anyhow::Result<Pty> {
+    let (master, slave, path) =
+        pty_pair().map_err(|e| anyhow::anyhow!("cannot open a pseudo-terminal: {e}"))?;
     // Raw bytes at the controller's baud rate, as a UART would see them.
     // SAFETY: termios is plain data; the calls get a valid fd and pointer.
     unsafe {

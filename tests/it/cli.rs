@@ -4,14 +4,6 @@ use std::process::Command;
 
 use crate::support::*;
 
-fn marineblue(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_marineblue"))
-        .args(args)
-        .current_dir(repo_path(""))
-        .output()
-        .expect("binary runs")
-}
-
 fn temp_scene(name: &str, text: &str) -> std::path::PathBuf {
     let dir = std::env::temp_dir().join(format!("marineblue-it-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();

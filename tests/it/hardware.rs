@@ -10,15 +10,6 @@ use shakmaty::{uci::UciMove, CastlingMode, Chess, Position};
 
 use crate::support::*;
 
-fn marineblue(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_marineblue"))
-        .args(args)
-        .current_dir(repo_path(""))
-        .stdin(Stdio::null())
-        .output()
-        .expect("binary runs")
-}
-
 #[test]
 fn a_game_on_recorded_frames_and_a_recording_port_with_no_twin() {
     if !graphics_adapter() {

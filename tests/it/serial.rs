@@ -2,7 +2,6 @@
 
 use std::fs::File;
 use std::io::{BufRead, BufReader, Write};
-use std::os::fd::FromRawFd;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -10,27 +9,10 @@ use marineblue::robot::driver::{DriverError, ServoDriver};
 use marineblue::robot::robix::{Dialect, Interpreter};
 use marineblue::robot::serial::{LineDriver, SerialSettings};
 
-/// A pty pair: the controller's end (master) and the port path (slave).
+/// A pty pair: the controller's end (master), the port's end and its path.
 fn pty() -> (File, File, String) {
-    let (mut master, mut slave) = (0, 0);
-    // SAFETY: openpty writes two fds into the out-parameters; the null name,
-    // termios and winsize pointers are allowed.
-    let rc = unsafe {
-        libc::openpty(
-            &mut master,
-            &mut slave,
-            std::ptr::null_mut(),
-            std::ptr::null(),
-            std::ptr::null(),
-        )
-    };
-    assert_eq!(rc, 0, "openpty failed");
-    // SAFETY: ttyname returns a pointer to a static buffer holding a C string.
-    let name = unsafe { std::ffi::CStr::from_ptr(libc::ttyname(slave)) }
-        .to_string_lossy()
-        .into_owned();
-    // SAFETY: both fds are fresh from openpty and owned here from now on.
-    unsafe { (File::from_raw_fd(master), File::from_raw_fd(slave), name) }
+    let (master, slave, path) = marineblue::sim::serve::pty_pair().expect("openpty");
+    (File::from(master), File::from(slave), path)
 }
 
 /// Plays the controller: records lines, answers `ok` (or `error` for lines

@@ -78,15 +78,6 @@ impl Drop for Served {
     }
 }
 
-fn marineblue(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_marineblue"))
-        .args(args)
-        .current_dir(repo_path(""))
-        .stdin(Stdio::null())
-        .output()
-        .expect("binary runs")
-}
-
 /// The port's end as a raw 8N1 line at `baud`.
 fn raw_port(path: &str, baud: u32) -> Box<dyn serialport::SerialPort> {
     serialport::new(path, baud)

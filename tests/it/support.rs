@@ -9,6 +9,16 @@ pub fn repo_path(rel: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(rel)
 }
 
+/// Runs the `marineblue` binary in the repository, standard input closed.
+pub fn marineblue(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_marineblue"))
+        .args(args)
+        .current_dir(repo_path(""))
+        .stdin(std::process::Stdio::null())
+        .output()
+        .expect("binary runs")
+}
+
 pub fn default_scene() -> Scene {
     Scene::load(&repo_path("scenes/marineblue.toml")).expect("default scene loads")
 }
