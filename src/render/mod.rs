@@ -194,6 +194,29 @@ impl Camera {
         let model = CameraModel::new(&self.spec, d.jitter_mm, d.jitter_rad);
         self.cubes.clear();
         self.cylinders.clear();
+        let l = &self.lights;
+        let dir =
+            nalgebra::Vector3::new(l.direction[0], l.direction[1], l.direction[2]).normalize();
+        // The farthest visual (the table) usually fills the whole view with its
+        // top face: then it is the clear colour, shaded as the shader would,
+        // not a full-screen layer of samples every later surface overdraws.
+        let (background, visuals) = match visuals.split_first() {
+            Some((far, rest)) if fills_view(&model, far) => {
+                let n = far.pose.rotation * rapier3d::math::Vector::Z;
+                let n = nalgebra::Vector3::new(n.x as f64, n.y as f64, n.z as f64);
+                let diffuse = n.dot(&-dir).max(0.0) * l.intensity * d.light_gain;
+                let shade = l.ambient * d.light_gain + diffuse;
+                let c = |k: usize| {
+                    srgb_to_linear(far.rgb[k] as f64 / 255.0)
+                        * shade
+                        * l.color[k]
+                        * d.exposure
+                        * d.white_balance[k]
+                };
+                ([c(0), c(1), c(2)], rest)
+            }
+            _ => ([0.0; 3], visuals),
+        };
         // Front to back (last visuals are nearest: hand, arm, pieces, squares,
         // board, table), so early depth rejection saves most of the overdraw.
         for v in visuals.iter().rev() {
@@ -228,9 +251,6 @@ impl Camera {
                 scale: [s_mm[0] as f32, s_mm[1] as f32, s_mm[2] as f32, 0.0],
             });
         }
-        let l = &self.lights;
-        let dir =
-            nalgebra::Vector3::new(l.direction[0], l.direction[1], l.direction[2]).normalize();
         let gain = d.light_gain * d.exposure;
         let uniform = FrameUniform {
             view_proj: to_cols(&model.clip_from_board()),
@@ -255,12 +275,65 @@ impl Camera {
             &uniform,
             &self.cubes,
             &self.cylinders,
-            [0.0; 3],
+            background,
             out.as_mut(),
         )?;
         self.post.apply(out.as_mut(), d.noise_seed);
         Ok(())
     }
+}
+
+/// sRGB-encoded value → linear light (as the shader decodes albedos).
+fn srgb_to_linear(c: f64) -> f64 {
+    if c <= 0.04045 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+/// Whether a cuboid's top face is all the camera sees behind everything
+/// else: every corner ray of the image meets that face from above. Nothing
+/// lies beyond the farthest visual, so the face can stand in as the clear
+/// colour.
+fn fills_view(model: &CameraModel, v: &Visual) -> bool {
+    let VisualShape::Cuboid { half } = v.shape else {
+        return false;
+    };
+    let Some(inv) = model.clip_from_board().try_inverse() else {
+        return false;
+    };
+    let t = v.pose.translation;
+    let q = v.pose.rotation;
+    let local_from_board = nalgebra::Isometry3::from_parts(
+        Translation3::new(t.x as f64 * 1e3, t.y as f64 * 1e3, t.z as f64 * 1e3),
+        UnitQuaternion::from_quaternion(Quaternion::new(
+            q.w as f64, q.x as f64, q.y as f64, q.z as f64,
+        )),
+    )
+    .inverse();
+    let (hx, hy, hz) = (
+        half.x as f64 * 1e3,
+        half.y as f64 * 1e3,
+        half.z as f64 * 1e3,
+    );
+    let unproject = |x: f64, y: f64, z: f64| {
+        let p = inv * nalgebra::Vector4::new(x, y, z, 1.0);
+        local_from_board * nalgebra::Point3::new(p.x / p.w, p.y / p.w, p.z / p.w)
+    };
+    [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
+        .iter()
+        .all(|&(x, y)| {
+            let (near, far) = (unproject(x, y, 0.0), unproject(x, y, 1.0));
+            let d = far - near;
+            if near.z <= hz || d.z >= 0.0 {
+                return false; // the face is not below the camera, seen from above
+            }
+            let s = (hz - near.z) / d.z;
+            let p = near + d * s;
+            // A pixel's margin inside the face's edges.
+            p.x.abs() < hx - 2.0 && p.y.abs() < hy - 2.0
+        })
 }
 
 fn to_cols(m: &Matrix4<f64>) -> [[f32; 4]; 4] {

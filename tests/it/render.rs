@@ -239,3 +239,51 @@ fn odd_widths_read_back_correctly() {
         );
     }
 }
+
+#[test]
+fn a_table_filling_the_view_is_the_clear_colour_and_looks_the_same() {
+    use marineblue::sim::world::{Visual, VisualShape};
+    let scene = clean(default_scene());
+    let Some(mut cam) = camera(&scene) else {
+        return;
+    };
+    let world = settled(&scene, &Board::default());
+    let mut visuals = Vec::new();
+    world.visuals_into(&mut visuals);
+    let mut as_clear = RgbImage::new(640, 480);
+    cam.render_visuals(&visuals, 0, &mut as_clear).unwrap();
+    // A speck far below the table comes first: the table is then drawn as
+    // geometry, like every other visual.
+    let mut speck = visuals[0];
+    speck.shape = VisualShape::Cuboid {
+        half: rapier3d::math::Vector::new(0.001, 0.001, 0.001),
+    };
+    speck.pose.translation.z -= 1.0;
+    let drawn: Vec<Visual> = std::iter::once(speck).chain(visuals).collect();
+    let mut as_geometry = RgbImage::new(640, 480);
+    cam.render_visuals(&drawn, 0, &mut as_geometry).unwrap();
+    let worst = as_clear
+        .pixels()
+        .zip(as_geometry.pixels())
+        .flat_map(|(a, b)| (0..3).map(move |k| (a.0[k] as i32 - b.0[k] as i32).abs()))
+        .max()
+        .unwrap();
+    assert!(
+        worst <= 1,
+        "clear colour and drawn table differ by {worst} levels"
+    );
+
+    // A table smaller than the view is drawn: beyond it, the dark background.
+    let mut small = scene.clone();
+    small.board.table_half_size_mm = [180.0, 180.0];
+    let Some(mut cam) = camera(&small) else {
+        return;
+    };
+    let frame = cam.capture(&settled(&small, &Board::default())).unwrap();
+    assert_eq!(frame.get_pixel(2, 2).0, [0, 0, 0], "outside a small table");
+    let inside = frame.get_pixel(320, 240).0;
+    assert!(
+        inside.iter().any(|c| *c > 20),
+        "the board is drawn: {inside:?}"
+    );
+}
