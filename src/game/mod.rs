@@ -125,6 +125,7 @@ impl Game {
             table,
             set_points: SetPoints::new(park, crate::robot::robix::Dialect::Lpt),
             vision: Vision::new(vision_cal),
+            last_corners: None,
             debounce,
             frame: image::RgbImage::new(frame_w, frame_h),
             frames_saved: 0,

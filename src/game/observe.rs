@@ -50,6 +50,9 @@ pub(crate) struct Loop {
     /// What the host has told the controller (the safety mask and the GUI use it).
     pub(super) set_points: SetPoints,
     pub(super) vision: Vision,
+    /// The frame's corners in the last frame vision read whole (the safety
+    /// look reads the squares there when a frame's own corners are covered).
+    pub(super) last_corners: Option<crate::vision::board::ImageCorners>,
     pub(super) debounce: Debounce,
     pub(super) frame: image::RgbImage,
     pub(super) frames_saved: usize,
@@ -69,6 +72,9 @@ impl Loop {
         let t = Instant::now();
         let reading = self.vision.analyse(&self.frame);
         self.timing.vision_s += t.elapsed().as_secs_f64();
+        if let Ok(r) = &reading {
+            self.last_corners = Some(r.corners);
+        }
         if let Some(see) = self.observer.as_mut() {
             see(&Seen {
                 frame: &self.frame,

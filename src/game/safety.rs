@@ -142,12 +142,25 @@ impl<'a> GuardedDriver<'a> {
             port: "camera".into(),
             message: format!("no frame to check the board is clear ({e}): the arm stops"),
         })?;
-        let Ok(reading) = analysed else {
-            // No board found: something large covers the frame.
-            return Ok(false);
-        };
         let arm = self.arm_squares();
-        Ok(!intruder(&reading.evidence, &arm))
+        let evidence = match analysed {
+            Ok(reading) => reading.evidence,
+            // The frame's corners not found: read the squares where the last
+            // reading found them (the arm over a corner of the frame does
+            // this); with no reading yet, something large covers the frame.
+            Err(_) => match self.lp.last_corners {
+                Some(corners) => match self
+                    .lp
+                    .vision
+                    .evidence_with_corners(&self.lp.frame, &corners)
+                {
+                    Ok(e) => e,
+                    Err(_) => return Ok(false),
+                },
+                None => return Ok(false),
+            },
+        };
+        Ok(!intruder(&evidence, &arm))
     }
 
     fn wait_until_clear(&mut self) -> Result<(), DriverError> {

@@ -140,9 +140,9 @@ pub fn find_corners<C: PixelClasses>(
     let Scratch { edge_points: pts } = scratch;
     let (w, h) = (map.width(), map.height());
     let dark = Class::DarkSquare as u8;
-    // Is there a frame at all? Dark pixels on every fourth pixel of every
-    // fourth row (a sixteenth of the frame) stand for 16 pixels each.
-    const S: usize = 4;
+    // Is there a frame at all? Dark pixels on every eighth pixel of every
+    // eighth row (a 64th of the frame) stand for 64 pixels each.
+    const S: usize = 8;
     let mut grid_dark: Vec<(i64, i64)> = Vec::new();
     for y in (0..h).step_by(S) {
         for x in (0..w).step_by(S) {
@@ -158,18 +158,31 @@ pub fn find_corners<C: PixelClasses>(
     }
     // A pixel is solid when it and 20 of the 25 pixels of its 5×5 block
     // are dark-square class (specks of noise are not).
+    #[inline]
     fn block_solid<C: PixelClasses>(map: &mut C, x: usize, y: usize, dark: u8) -> bool {
         let (w, h) = (map.width(), map.height());
         if x < 2 || y < 2 || x + 3 > w || y + 3 > h || map.class_u8_once(x, y) != dark {
             return false;
         }
-        let mut n = 0;
+        // Stops as soon as the answer is known: a sixth pixel that is not
+        // dark, or the twentieth that is.
+        let (mut hits, mut misses) = (0u32, 0u32);
         for yy in y - 2..y + 3 {
             for xx in x - 2..x + 3 {
-                n += (map.class_u8(xx, yy) == dark) as u32;
+                if map.class_u8(xx, yy) == dark {
+                    hits += 1;
+                    if hits == 20 {
+                        return true;
+                    }
+                } else {
+                    misses += 1;
+                    if misses == 6 {
+                        return false;
+                    }
+                }
             }
         }
-        n >= 20
+        false
     }
     // The first solid pixel of row y within x0..=x1 (from x1 down when backwards).
     fn first_solid<C: PixelClasses>(
@@ -298,14 +311,18 @@ pub fn find_corners<C: PixelClasses>(
             let mut found = None;
             for step in -12..=12 {
                 let p = base - n * step as f64;
-                let (px, py) = (p.x.floor(), p.y.floor());
-                if px < 0.0 || py < 0.0 || px as usize >= w || py as usize >= h {
+                if p.x < 0.0 || p.y < 0.0 {
                     continue;
                 }
-                if block_solid(&mut map, px as usize, py as usize, dark) {
+                // Non-negative: truncation is the floor.
+                let (px, py) = (p.x as usize, p.y as usize);
+                if px >= w || py >= h {
+                    continue;
+                }
+                if block_solid(&mut map, px, py, dark) {
                     // The first "solid" pixel centre lies 1.5 px inside the edge
                     // (its 5×5 block needs four dark rows).
-                    found = Some(Point2::new(px + 0.5, py + 0.5) + n * 1.5);
+                    found = Some(Point2::new(px as f64 + 0.5, py as f64 + 0.5) + n * 1.5);
                     break;
                 }
             }
@@ -538,27 +555,25 @@ impl Window {
         let (cx, cy) = (file as f64 + 0.5, rank as f64 + 0.5);
         let base = h.0 * Vector3::new(cx, cy, 1.0);
         let (w, hgt) = (map.width() as f64, map.height() as f64);
-        let mut e = SquareEvidence::default();
-        let mut seen = 0.0;
+        // Weight seen of each class, indexed by its byte (classes the
+        // classifier does not give land in the spare last slot).
+        let mut by_class = [0.0f64; Class::ALL.len() + 1];
         for ((_, wgt), o) in self.points.iter().zip(offsets) {
-            let z = base.z + o[2];
-            let (x, y) = ((base.x + o[0]) / z, (base.y + o[1]) / z);
+            let inv_z = 1.0 / (base.z + o[2]);
+            let (x, y) = ((base.x + o[0]) * inv_z, (base.y + o[1]) * inv_z);
             if x < 0.0 || y < 0.0 || x >= w || y >= hgt {
                 continue;
             }
-            seen += wgt;
-            match map.class_at(x as usize, y as usize) {
-                Class::LightPiece => e.light += wgt,
-                Class::DarkPiece => e.dark += wgt,
-                Class::Other => e.other += wgt,
-                _ => {}
-            }
+            let c = (map.class_u8_once(x as usize, y as usize) as usize).min(Class::ALL.len());
+            by_class[c] += wgt;
         }
+        let seen: f64 = by_class.iter().sum();
         let t = if seen > 0.0 { seen } else { self.total };
-        e.light /= t;
-        e.dark /= t;
-        e.other /= t;
-        e
+        SquareEvidence {
+            light: by_class[Class::LightPiece as usize] / t,
+            dark: by_class[Class::DarkPiece as usize] / t,
+            other: by_class[Class::Other as usize] / t,
+        }
     }
 }
 

@@ -92,6 +92,51 @@ impl Vision {
     ///
     /// # Errors
     /// Wrong frame size for the calibration, or no board in the frame.
+    /// Each square's evidence in `frame` with the frame corners of an
+    /// earlier reading, for a frame whose own corners cannot be found
+    /// (something covers a corner of the board's frame — the robot's own
+    /// arm, say). Camera and board stand still, so the squares are where
+    /// they were; what covers them shows as *other*.
+    ///
+    /// # Errors
+    /// A frame of another size than the calibration's, or corners that give
+    /// no homography.
+    pub fn evidence_with_corners(
+        &mut self,
+        frame: &RgbImage,
+        corners: &ImageCorners,
+    ) -> Result<[[SquareEvidence; 8]; 8], VisionError> {
+        let (w, h) = frame.dimensions();
+        if [w, h] != self.calibration.resolution {
+            return Err(VisionError::WrongSize {
+                expected: self.calibration.resolution,
+                got: [w, h],
+            });
+        }
+        let homography = board::board_homography(
+            corners,
+            self.calibration.orientation(),
+            self.calibration.frame_ratio,
+        )
+        .ok_or(BoardError::Implausible { sides: [0.0; 4] })?;
+        self.map.width = w;
+        self.map.height = h;
+        let mut classes = LazyClasses::new(
+            frame.as_raw(),
+            w as usize,
+            h as usize,
+            &self.classifier,
+            &mut self.map.classes,
+        );
+        Ok(board::occupancy(
+            &mut classes,
+            &homography,
+            &self.window,
+            self.calibration.occupied_threshold,
+        )
+        .1)
+    }
+
     pub fn analyse(&mut self, frame: &RgbImage) -> Result<Reading, VisionError> {
         let (w, h) = frame.dimensions();
         if [w, h] != self.calibration.resolution {

@@ -243,7 +243,8 @@ fn odd_widths_read_back_correctly() {
 #[test]
 fn a_table_filling_the_view_is_the_clear_colour_and_looks_the_same() {
     use marineblue::sim::world::{Visual, VisualShape};
-    let scene = clean(default_scene());
+    let mut scene = default_scene();
+    scene.randomization.noise_sigma = 0.0;
     let Some(mut cam) = camera(&scene) else {
         return;
     };
@@ -251,7 +252,7 @@ fn a_table_filling_the_view_is_the_clear_colour_and_looks_the_same() {
     let mut visuals = Vec::new();
     world.visuals_into(&mut visuals);
     let mut as_clear = RgbImage::new(640, 480);
-    cam.render_visuals(&visuals, 0, &mut as_clear).unwrap();
+    cam.render_visuals(&visuals, 3, &mut as_clear).unwrap();
     // A speck far below the table comes first: the table is then drawn as
     // geometry, like every other visual.
     let mut speck = visuals[0];
@@ -261,7 +262,7 @@ fn a_table_filling_the_view_is_the_clear_colour_and_looks_the_same() {
     speck.pose.translation.z -= 1.0;
     let drawn: Vec<Visual> = std::iter::once(speck).chain(visuals).collect();
     let mut as_geometry = RgbImage::new(640, 480);
-    cam.render_visuals(&drawn, 0, &mut as_geometry).unwrap();
+    cam.render_visuals(&drawn, 3, &mut as_geometry).unwrap();
     let worst = as_clear
         .pixels()
         .zip(as_geometry.pixels())

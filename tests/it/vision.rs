@@ -195,6 +195,48 @@ fn a_hand_over_the_board_is_occlusion() {
     assert!(r.occluded, "the hand over d4 must make the frame occluded");
 }
 
+#[test]
+fn a_covered_frame_corner_is_read_with_the_last_corners() {
+    let scene = default_scene();
+    let Some(cal) = calibrated(&scene) else {
+        return;
+    };
+    let mut vision = Vision::new(cal);
+    let world = {
+        let mut w = World::new(&scene, &Board::default(), 2);
+        w.settle(1.0);
+        w
+    };
+    let mut camera = marineblue::render::Camera::new(&scene, 2).unwrap();
+    let frame = camera.capture(&world).unwrap();
+    let whole = vision.analyse(&frame).unwrap();
+    // Something grey (the arm's aluminium) over the frame's top-left corner.
+    let mut covered = frame.clone();
+    let c = whole.corners[0];
+    let (cx, cy) = (c.x as i64, c.y as i64);
+    for y in (cy - 40).max(0)..(cy + 40).min(480) {
+        for x in (cx - 40).max(0)..(cx + 40).min(640) {
+            covered.put_pixel(x as u32, y as u32, image::Rgb([205, 205, 200]));
+        }
+    }
+    let evidence = vision
+        .evidence_with_corners(&covered, &whole.corners)
+        .unwrap();
+    // Away from the cover the squares read as in the whole frame; under it
+    // something shows.
+    let mut changed = 0;
+    for (r, (was_row, now_row)) in whole.evidence.iter().zip(&evidence).enumerate() {
+        for (f, (&was, &now)) in was_row.iter().zip(now_row).enumerate() {
+            if f <= 1 && r >= 6 {
+                changed += (was != now) as usize;
+            } else {
+                assert_eq!(was, now, "square {f},{r} is away from the cover");
+            }
+        }
+    }
+    assert!(changed > 0, "the cover shows on the corner's squares");
+}
+
 /// Which squares (file, rank) a calibration trains on.
 type SquareFilter = fn(usize, usize) -> bool;
 
