@@ -206,9 +206,14 @@ fn play_one(cfg: &RunConfig, g: &PlannedGame) -> Value {
                 .filter(|f| f["kind"] == "safety")
                 .filter_map(|f| f["ply"].as_u64().map(|p| p as usize))
                 .collect();
-            // A pause is real only at the ply where the twin sent a hand in.
+            // The twin's own count of pauses with nothing there; from a
+            // game that does not give it, a pause counts as real only at
+            // the ply where the twin sent a hand in.
             let intruded = g.faults.intrude.map(|(p, _)| p);
-            let false_pauses = safety.iter().filter(|p| Some(**p) != intruded).count();
+            let false_pauses = r["false_safety_pauses"].as_u64().map_or_else(
+                || safety.iter().filter(|p| Some(**p) != intruded).count(),
+                |n| n as usize,
+            );
             let unrecovered: Vec<String> = faults
                 .iter()
                 .filter(|f| f["recovered"] == false)

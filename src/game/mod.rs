@@ -88,6 +88,9 @@ pub struct Game {
     faults: Vec<Fault>,
     placement_errors: Vec<f64>,
     vision_mismatches: usize,
+    /// Safety pauses, and those the twin measured as false alarms.
+    safety_pauses: usize,
+    false_safety_pauses: usize,
     /// Set when the game has ended (`checkmate`, `fault`, `max-plies`, ...).
     termination: Option<String>,
     white: String,
@@ -182,6 +185,8 @@ impl Game {
             faults: Vec::new(),
             placement_errors: Vec::new(),
             vision_mismatches: 0,
+            safety_pauses: 0,
+            false_safety_pauses: 0,
             termination: None,
             white,
             black,

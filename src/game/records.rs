@@ -60,6 +60,11 @@ pub struct Report {
     pub pieces_knocked_over: usize,
     pub vision_mismatches: usize,
     pub unrecovered_faults: usize,
+    /// Times the arm paused for something over the board.
+    pub safety_pauses: usize,
+    /// Of those, the pauses with nothing but the arm and the pieces there,
+    /// as the twin measured (`null` off the twin, where nobody knows).
+    pub false_safety_pauses: Option<usize>,
     pub sim_seconds: f64,
     pub wall_seconds: f64,
     pub faults: Vec<Fault>,
@@ -180,6 +185,8 @@ impl Game {
             pieces_knocked_over: truth.knocked_over.len(),
             vision_mismatches: self.vision_mismatches,
             unrecovered_faults: self.faults.iter().filter(|f| !f.recovered).count(),
+            safety_pauses: self.safety_pauses,
+            false_safety_pauses: lp.table.extras().map(|_| self.false_safety_pauses),
             sim_seconds: lp.table.now_s(),
             wall_seconds,
             faults: self.faults.clone(),

@@ -29,16 +29,25 @@ impl Game {
         let reply = reply?;
         let cal = self.arm.commands.calibration.clone();
         let square_mm = self.cfg.scene.board.square_mm;
-        let (played, paused_s) = {
+        let (played, paused_s, pauses, false_pauses) = {
             let mut d = safety::GuardedDriver::new(&mut self.lp, &cal, square_mm);
             let r = self.arm.play(self.pos.board(), &reply, &mut d);
-            (r, d.paused_s)
+            (r, d.paused_s, d.pauses, d.false_pauses)
         };
+        self.safety_pauses += pauses;
+        self.false_safety_pauses += false_pauses;
         if paused_s > 0.0 {
+            let twin = if false_pauses == 0 {
+                ""
+            } else if false_pauses == pauses {
+                " (the twin saw nothing there: a false alarm)"
+            } else {
+                " (the twin saw nothing there at some of these pauses: false alarms)"
+            };
             self.fault(
                 ply,
                 "safety",
-                format!("something was over the board: the arm waited {paused_s:.1} s"),
+                format!("something was over the board: the arm waited {paused_s:.1} s{twin}"),
                 true,
             );
         }

@@ -66,6 +66,10 @@ pub(crate) struct GuardedDriver<'a> {
     last_look_s: f64,
     /// Seconds of sim time spent paused.
     pub paused_s: f64,
+    /// Pauses made; of them, those the twin measured nothing over the
+    /// board for (false alarms; none counted off the twin).
+    pub pauses: usize,
+    pub false_pauses: usize,
 }
 
 impl<'a> GuardedDriver<'a> {
@@ -80,6 +84,8 @@ impl<'a> GuardedDriver<'a> {
             square_mm,
             last_look_s: f64::MIN,
             paused_s: 0.0,
+            pauses: 0,
+            false_pauses: 0,
         }
     }
 
@@ -170,7 +176,15 @@ impl<'a> GuardedDriver<'a> {
         }
         self.last_look_s = now;
         let t0 = now;
+        let mut first = true;
         while !self.clear()? {
+            if first {
+                first = false;
+                self.pauses += 1;
+                // Twin only, for the report: was anything really there?
+                let truth = self.lp.table.extras().map(|x| x.something_over_board());
+                self.false_pauses += (truth == Some(false)) as usize;
+            }
             if self.lp.table.now_s() - t0 > CLEAR_TIMEOUT_S {
                 return Err(DriverError::Blocked {
                     seconds: CLEAR_TIMEOUT_S,

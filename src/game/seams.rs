@@ -74,6 +74,10 @@ pub trait TwinExtras {
     fn opponent_intended(&self) -> Option<Move>;
     /// The robot-calibration instruments (ruler, protractor, operator's eye).
     fn calibration_bench(&mut self) -> Option<Box<dyn CalibrationBench + '_>>;
+    /// Whether anything but the arm and the pieces is over the board's
+    /// squares now (the person's hand, a hand reaching in): what a safety
+    /// pause is measured against.
+    fn something_over_board(&self) -> bool;
     /// At their next turn the simulated person first makes a move no rule
     /// allows (a rehearsal of "redo your move"); `false` where it cannot.
     fn stage_illegal_move(&mut self) -> bool;

@@ -184,6 +184,23 @@ impl TwinExtras for TwinTable {
             commands: 0,
         }))
     }
+    fn something_over_board(&self) -> bool {
+        // The hand is the one thing in the twin that is neither arm nor
+        // piece: over the board when any corner or the centre of its
+        // footprint is over a square.
+        let w = &self.world;
+        let c = w.hand.position_mm();
+        let [sx, sy, _] = w.hand.size_mm;
+        [
+            (0.0, 0.0),
+            (-0.5, -0.5),
+            (0.5, -0.5),
+            (0.5, 0.5),
+            (-0.5, 0.5),
+        ]
+        .iter()
+        .any(|(fx, fy)| w.square_at_mm([c[0] + fx * sx, c[1] + fy * sy]).is_some())
+    }
     fn stage_illegal_move(&mut self) -> bool {
         match self.person.as_mut() {
             Some(p) => {

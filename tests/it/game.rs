@@ -384,6 +384,8 @@ fn a_hand_reaching_in_during_a_robot_move_pauses_the_arm() {
     };
     assert_eq!(r["faults"][0]["kind"], "safety");
     assert_eq!(r["faults"][0]["recovered"], true);
+    assert_eq!(r["safety_pauses"], 1);
+    assert_eq!(r["false_safety_pauses"], 0, "the hand was really there");
     assert!(
         r["moves"][1]["sim_seconds"].as_f64().unwrap() > 9.0,
         "the arm waited for the hand"
@@ -393,6 +395,37 @@ fn a_hand_reaching_in_during_a_robot_move_pauses_the_arm() {
         r["true_final_board"].as_str().unwrap(),
         r["final_fen"].as_str().unwrap().split(' ').next().unwrap()
     );
+}
+
+#[test]
+fn the_twin_measures_whether_a_hand_is_over_the_board() {
+    use marineblue::game::seams::TwinExtras;
+    let scene = default_scene();
+    let Ok(camera) = marineblue::render::Camera::new(&scene, 1) else {
+        assert_ne!(
+            std::env::var("CI").as_deref(),
+            Ok("true"),
+            "CI needs an adapter"
+        );
+        return;
+    };
+    let world = marineblue::sim::World::new(&scene, &shakmaty::Board::default(), 1);
+    let mut table = marineblue::sim::table::TwinTable::new(world, camera, None);
+    assert!(
+        !table.something_over_board(),
+        "the hand at rest beside the board"
+    );
+    table
+        .world
+        .hand
+        .push(marineblue::sim::hand::HandJob::Hover {
+            at_mm: [100.0, 110.0, 70.0],
+            seconds: 5.0,
+        });
+    table.world.run_for(1.5);
+    assert!(table.something_over_board(), "the hand over d4");
+    table.world.run_for(6.0);
+    assert!(!table.something_over_board(), "the hand back at rest");
 }
 
 /// A second table: the twin seen through a wrapper that counts what the loop
