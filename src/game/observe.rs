@@ -211,6 +211,7 @@ impl Game {
         let san = shakmaty::san::San::from_move(&self.pos, seen).to_string();
         self.lp.table.move_seen(&san);
         self.arm.note_other_move(self.pos.board(), &seen);
+        let stand_in = self.arm.graves.last_stand_in.map(|s| s.to_string());
         self.pos.play_unchecked(seen);
         self.moves.push(seen);
         Some(PlyRecord {
@@ -226,6 +227,7 @@ impl Game {
             retries: 0,
             sim_seconds: 0.0,
             wall_ms: 0,
+            stand_in,
         })
     }
 

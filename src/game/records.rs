@@ -19,6 +19,9 @@ pub struct PlyRecord {
     pub retries: u32,
     pub sim_seconds: f64,
     pub wall_ms: u64,
+    /// A promotion played with a spare of another type: which, from where
+    /// (for the person's promotions: the one the house rule says they took).
+    pub stand_in: Option<String>,
 }
 
 /// A fault, recovered or not.

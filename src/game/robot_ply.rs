@@ -72,6 +72,13 @@ impl Game {
         if let Some(e) = placement {
             self.placement_errors.push(e);
         }
+        let stand_in = self.arm.graves.last_stand_in;
+        if let Some(role) = reply.promotion() {
+            // Twin only: its truth learns what the promoted piece stands for.
+            if let Some(x) = self.lp.table.extras_mut() {
+                x.promoted_on(reply.to(), role);
+            }
+        }
         let san = shakmaty::san::San::from_move(&self.pos, reply).to_string();
         self.pos = after;
         self.moves.push(reply);
@@ -85,6 +92,7 @@ impl Game {
             retries,
             sim_seconds: 0.0,
             wall_ms: 0,
+            stand_in: stand_in.map(|s| s.to_string()),
         })
     }
 

@@ -78,6 +78,10 @@ pub trait TwinExtras {
     /// squares now (the person's hand, a hand reaching in): what a safety
     /// pause is measured against.
     fn something_over_board(&self) -> bool;
+    /// The robot's promotion put a piece on `square` that stands for
+    /// `role` (what the person would be told when it is a stand-in): the
+    /// twin's truth counts it as that role from now on.
+    fn promoted_on(&mut self, square: Square, role: Role);
     /// At their next turn the simulated person first makes a move no rule
     /// allows (a rehearsal of "redo your move"); `false` where it cannot.
     fn stage_illegal_move(&mut self) -> bool;

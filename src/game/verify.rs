@@ -82,9 +82,15 @@ impl Game {
                             false,
                         );
                     }
-                    let Some(t) = correction(after, expected, &o) else {
+                    let Some(mut t) = correction(after, expected, &o) else {
                         return retries;
                     };
+                    // A stand-in is grasped as what it physically is.
+                    if let crate::robot::planner::Place::Square(to) = t.to {
+                        if let Some(p) = self.arm.graves.physical(after.board(), to) {
+                            t.role = p.role;
+                        }
+                    }
                     let script = self
                         .arm
                         .script_for_transfers(&[t])

@@ -78,14 +78,114 @@ impl Layout {
     }
 }
 
-/// What lies in the graveyards and whether the reserve queens are used.
+/// What lies in the graveyards and whether the reserve queens are used,
+/// and which pieces on the board stand in for another type.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct Graveyards {
+    /// The pieces off the board, as they physically are, and their slots.
     pub pieces: Vec<(Piece, usize)>,
     pub reserve_used: [bool; 2],
+    /// Squares whose piece is physically another type than the game's (a
+    /// spare that stood in at a promotion): the physical piece.
+    pub stand_ins: Vec<(Square, Piece)>,
+    /// The stand-in of the last move planned, if it promoted with one.
+    pub last_stand_in: Option<StandIn>,
+}
+
+/// A promotion played with a piece of another type (vision sees colour
+/// only; the game knows the role).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StandIn {
+    /// The piece that went onto the square, as it physically is.
+    pub physical: Piece,
+    /// What it stands for.
+    pub role: Role,
+    /// Where it came from.
+    pub from: Place,
+}
+
+impl std::fmt::Display for StandIn {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let whence = match self.from {
+            Place::Reserve(_) => "the reserve".to_string(),
+            Place::Graveyard { slot, .. } => format!("graveyard slot {}", slot + 1),
+            Place::Square(sq) => sq.to_string(),
+        };
+        write!(
+            f,
+            "a {:?} {:?} from {whence} stands for the {:?}",
+            self.physical.color, self.physical.role, self.role
+        )
+    }
 }
 
 impl Graveyards {
+    /// The piece on `sq` as it physically is.
+    pub fn physical(&self, board: &Board, sq: Square) -> Option<Piece> {
+        self.stand_ins
+            .iter()
+            .find(|(s, _)| *s == sq)
+            .map(|(_, p)| *p)
+            .or_else(|| board.piece_at(sq))
+    }
+
+    /// A piece leaves `from` for `to` (`None`: off the board): its stand-in
+    /// note goes with it.
+    fn moved(&mut self, from: Square, to: Option<Square>) {
+        let note = self
+            .stand_ins
+            .iter()
+            .position(|(s, _)| *s == from)
+            .map(|i| self.stand_ins.remove(i).1);
+        if let Some(t) = to {
+            self.stand_ins.retain(|(s, _)| *s != t);
+            if let Some(p) = note {
+                self.stand_ins.push((t, p));
+            }
+        }
+    }
+
+    /// The spare a pawn of `color` promoting to `role` becomes, by the
+    /// house rule a person follows too: for a queen the reserve queen;
+    /// else a piece of that type from the lowest graveyard slot; else the
+    /// unused reserve queen; else the lowest-slot piece, pawns last, the
+    /// promoting pawn (`skip`) never. Taken out of the bookkeeping.
+    fn take_spare(&mut self, color: Color, role: Role, skip: usize) -> Option<(Piece, Place)> {
+        let k = color as usize;
+        let reserve = |g: &mut Graveyards| {
+            (!g.reserve_used[k]).then(|| {
+                g.reserve_used[k] = true;
+                (
+                    Piece {
+                        color,
+                        role: Role::Queen,
+                    },
+                    Place::Reserve(color),
+                )
+            })
+        };
+        let lowest = |g: &mut Graveyards, ok: &dyn Fn(Role) -> bool| {
+            let i = g
+                .pieces
+                .iter()
+                .enumerate()
+                .filter(|(_, (p, slot))| p.color == color && ok(p.role) && *slot != skip)
+                .min_by_key(|(_, (_, slot))| *slot)
+                .map(|(i, _)| i)?;
+            let (p, slot) = g.pieces.remove(i);
+            Some((p, Place::Graveyard { color, slot }))
+        };
+        if role == Role::Queen {
+            if let Some(r) = reserve(self) {
+                return Some(r);
+            }
+        }
+        lowest(self, &|r| r == role)
+            .or_else(|| reserve(self))
+            .or_else(|| lowest(self, &|r| r != Role::Pawn))
+            .or_else(|| lowest(self, &|_| true))
+    }
+
     /// The first free slot of a colour (a person fills the graveyard the same way).
     fn next_slot(&self, color: Color) -> usize {
         (0..)
@@ -99,7 +199,7 @@ impl Graveyards {
 pub enum PlanError {
     #[error("no piece on {0} to move")]
     NoPiece(Square),
-    #[error("no {role:?} of {color:?} available to promote to")]
+    #[error("no spare piece of {color:?} (graveyard or reserve) to stand for the {role:?}")]
     NoPromotionPiece { color: Color, role: Role },
     #[error("not a move for a physical board: {0}")]
     NotPhysical(String),
@@ -115,9 +215,11 @@ pub fn transfers(
     graves: &mut Graveyards,
 ) -> Result<Vec<Transfer>, PlanError> {
     let mut out = Vec::new();
+    graves.last_stand_in = None;
     let capture_to_grave =
         |sq: Square, graves: &mut Graveyards, out: &mut Vec<Transfer>| -> Result<(), PlanError> {
-            let victim = board.piece_at(sq).ok_or(PlanError::NoPiece(sq))?;
+            let victim = graves.physical(board, sq).ok_or(PlanError::NoPiece(sq))?;
+            graves.moved(sq, None);
             let slot = graves.next_slot(victim.color);
             out.push(Transfer {
                 from: Place::Square(sq),
@@ -145,11 +247,16 @@ pub fn transfers(
                 capture_to_grave(to, graves, &mut out)?;
             }
             match promotion {
-                None => out.push(Transfer {
-                    from: Place::Square(from),
-                    to: Place::Square(to),
-                    role,
-                }),
+                None => {
+                    // A stand-in is carried as what it physically is.
+                    let role = graves.physical(board, from).map_or(role, |p| p.role);
+                    graves.moved(from, Some(to));
+                    out.push(Transfer {
+                        from: Place::Square(from),
+                        to: Place::Square(to),
+                        role,
+                    });
+                }
                 Some(new_role) => {
                     let color = board
                         .piece_at(from)
@@ -168,34 +275,26 @@ pub fn transfers(
                         },
                         slot,
                     ));
-                    let k = color as usize;
-                    let from_place = if new_role == Role::Queen && !graves.reserve_used[k] {
-                        graves.reserve_used[k] = true;
-                        Place::Reserve(color)
-                    } else {
-                        // The one in the lowest-numbered slot (a person's habit too).
-                        let wanted = Piece {
+                    let (physical, from_place) = graves.take_spare(color, new_role, slot).ok_or(
+                        PlanError::NoPromotionPiece {
                             color,
                             role: new_role,
-                        };
-                        let i = graves
-                            .pieces
-                            .iter()
-                            .enumerate()
-                            .filter(|(_, (p, _))| *p == wanted)
-                            .min_by_key(|(_, (_, slot))| *slot)
-                            .map(|(i, _)| i)
-                            .ok_or(PlanError::NoPromotionPiece {
-                                color,
-                                role: new_role,
-                            })?;
-                        let (_, slot) = graves.pieces.remove(i);
-                        Place::Graveyard { color, slot }
-                    };
+                        },
+                    )?;
+                    graves.moved(from, None);
+                    graves.stand_ins.retain(|(s, _)| *s != to);
+                    if physical.role != new_role {
+                        graves.stand_ins.push((to, physical));
+                        graves.last_stand_in = Some(StandIn {
+                            physical,
+                            role: new_role,
+                            from: from_place,
+                        });
+                    }
                     out.push(Transfer {
                         from: from_place,
                         to: Place::Square(to),
-                        role: new_role,
+                        role: physical.role,
                     });
                 }
             }
@@ -325,11 +424,78 @@ mod tests {
         let t = transfers(q.board(), &mv(&q, "a7b8q"), &mut g).unwrap();
         assert_eq!(t.len(), 3);
         assert_eq!(t[2].from, Place::Reserve(Color::White));
-        // A second queen: none in reserve, none captured.
+        assert_eq!(g.last_stand_in, None, "the reserve queen is a queen");
+        // A second queen: none in reserve, none captured: the first
+        // promoted pawn (graveyard slot 0) stands in, the promoting pawn
+        // (slot 1) does not.
         let q2 = pos("4k3/P7/8/8/8/8/8/4K3 w - - 0 1");
-        assert!(matches!(
-            transfers(q2.board(), &mv(&q2, "a7a8q"), &mut g),
-            Err(PlanError::NoPromotionPiece { .. })
-        ));
+        let t = transfers(q2.board(), &mv(&q2, "a7a8q"), &mut g).unwrap();
+        assert_eq!(
+            t[0].to,
+            Place::Graveyard {
+                color: Color::White,
+                slot: 1
+            }
+        );
+        assert_eq!(
+            t[1].from,
+            Place::Graveyard {
+                color: Color::White,
+                slot: 0
+            }
+        );
+        assert_eq!(t[1].role, Role::Pawn, "carried as the pawn it is");
+        let s = g.last_stand_in.unwrap();
+        assert_eq!((s.physical.role, s.role), (Role::Pawn, Role::Queen));
+        assert_eq!(
+            s.to_string(),
+            "a White Pawn from graveyard slot 1 stands for the Queen"
+        );
+        // Nothing spare at all: a clear error.
+        let mut none = Graveyards {
+            reserve_used: [true, true],
+            ..Graveyards::default()
+        };
+        assert_eq!(
+            transfers(q2.board(), &mv(&q2, "a7a8r"), &mut none)
+                .unwrap_err()
+                .to_string(),
+            "no spare piece of White (graveyard or reserve) to stand for the Rook"
+        );
+    }
+
+    #[test]
+    fn a_stand_in_moves_and_is_captured_as_what_it_physically_is() {
+        // No white rook captured: the reserve queen stands in for one.
+        let mut g = Graveyards::default();
+        let p = pos("4k3/P7/8/8/8/8/8/4K3 w - - 0 1");
+        let t = transfers(p.board(), &mv(&p, "a7a8r"), &mut g).unwrap();
+        assert_eq!(t[1].from, Place::Reserve(Color::White));
+        assert_eq!(t[1].role, Role::Queen);
+        assert_eq!(
+            g.stand_ins,
+            vec![(
+                Square::A8,
+                Piece {
+                    color: Color::White,
+                    role: Role::Queen
+                }
+            )]
+        );
+        // The "rook" moves: carried as a queen, its note goes along.
+        let r = pos("R7/8/7k/8/8/8/8/4K3 w - - 0 1");
+        let t = transfers(r.board(), &mv(&r, "a8a5"), &mut g).unwrap();
+        assert_eq!(t[0].role, Role::Queen);
+        assert_eq!(g.stand_ins[0].0, Square::A5);
+        // Captured: the graveyard holds a queen, the board no stand-in.
+        let c = pos("8/8/7k/R7/8/8/7K/r7 b - - 0 1");
+        let t = transfers(c.board(), &mv(&c, "a1a5"), &mut g).unwrap();
+        assert_eq!(t[0].role, Role::Queen);
+        assert!(g.stand_ins.is_empty());
+        assert!(g.pieces.iter().any(|(p, _)| *p
+            == Piece {
+                color: Color::White,
+                role: Role::Queen
+            }));
     }
 }

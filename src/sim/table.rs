@@ -184,6 +184,11 @@ impl TwinExtras for TwinTable {
             commands: 0,
         }))
     }
+    fn promoted_on(&mut self, square: Square, role: Role) {
+        if let Some(i) = self.world.piece_on(square) {
+            self.world.promoted(i, role);
+        }
+    }
     fn something_over_board(&self) -> bool {
         // The hand is the one thing in the twin that is neither arm nor
         // piece: over the board when any corner or the centre of its

@@ -30,6 +30,10 @@ pub struct SimPiece {
     pub held: bool,
     /// A reserve queen, off the board at the start.
     pub reserve: bool,
+    /// The type this piece stands for since a promotion put it on the
+    /// board in place of one (vision sees colour only; the game knows the
+    /// role); `None`: what it is.
+    pub acting: Option<Role>,
 }
 
 /// Where a piece truly is (ground truth, for measurement only).
@@ -277,7 +281,8 @@ impl World {
         let mut board = Board::empty();
         for (i, p) in self.pieces.iter().enumerate() {
             if let Location::Square(sq) = self.location(i) {
-                board.set_piece_at(sq, p.piece);
+                let role = p.acting.unwrap_or(p.piece.role);
+                board.set_piece_at(sq, Piece { role, ..p.piece });
             }
         }
         board
@@ -396,6 +401,7 @@ impl World {
                         scatter: true,
                     });
                     let new_piece = self.promotion_piece(color, role)?;
+                    self.promoted(new_piece, role);
                     jobs.push(HandJob::Transfer {
                         piece: new_piece,
                         to_mm: sqc(self, to),
@@ -448,28 +454,57 @@ impl World {
         Some(jobs)
     }
 
-    /// The body to put on the board when a pawn of `color` promotes to `role`:
-    /// the reserve queen, else a captured piece of that type from the graveyard.
+    /// The body to put on the board when a pawn of `color` promotes to
+    /// `role`, by the house rule robot control follows too
+    /// (`robot::planner`): for a queen the reserve queen; else a piece of
+    /// that type from the lowest graveyard slot; else the reserve queen;
+    /// else the lowest-slot piece of the colour, pawns last.
     fn promotion_piece(&self, color: Color, role: Role) -> Option<usize> {
-        if role == Role::Queen {
-            if let Some(q) = self.reserve_queen(color) {
-                return Some(q);
-            }
+        let reserve_mm = if color == Color::White {
+            self.scene.graveyard.white_reserve_queen_mm
+        } else {
+            self.scene.graveyard.black_reserve_queen_mm
+        };
+        let at_reserve = self.reserve_queen(color).filter(|i| {
+            let (c, _) = self.piece_pose_mm(*i);
+            (c[0] - reserve_mm[0]).hypot(c[1] - reserve_mm[1]) < 10.0
+        });
+        if role == Role::Queen && at_reserve.is_some() {
+            return at_reserve;
         }
-        // The piece of that type in the lowest-numbered graveyard slot.
-        let wanted = Piece { color, role };
-        let off_board =
-            |i: usize| self.pieces[i].piece == wanted && self.location(i) == Location::OffBoard;
-        for slot in self.scene.graveyard.grid(color).slots_mm() {
-            let found = (0..self.pieces.len()).find(|i| {
-                let (c, _) = self.piece_pose_mm(*i);
-                off_board(*i) && (c[0] - slot[0]).hypot(c[1] - slot[1]) < 10.0
-            });
-            if found.is_some() {
-                return found;
-            }
-        }
-        (0..self.pieces.len()).find(|i| off_board(*i))
+        let off_board = |i: usize| {
+            self.pieces[i].piece.color == color && self.location(i) == Location::OffBoard
+        };
+        let in_slots = |ok: &dyn Fn(Role) -> bool| {
+            self.scene
+                .graveyard
+                .grid(color)
+                .slots_mm()
+                .into_iter()
+                .find_map(|slot| {
+                    (0..self.pieces.len()).find(|i| {
+                        let (c, _) = self.piece_pose_mm(*i);
+                        off_board(*i)
+                            && ok(self.pieces[*i].piece.role)
+                            && (c[0] - slot[0]).hypot(c[1] - slot[1]) < 10.0
+                    })
+                })
+        };
+        in_slots(&|r| r == role)
+            .or(at_reserve)
+            .or_else(|| in_slots(&|r| r != Role::Pawn))
+            .or_else(|| in_slots(&|_| true))
+            // Somewhere off the board but in no slot (pushed away): still spare.
+            .or_else(|| {
+                (0..self.pieces.len()).find(|i| off_board(*i) && self.pieces[*i].piece.role == role)
+            })
+    }
+
+    /// Piece `index` went onto the board for a pawn promoting to `role`:
+    /// from now on it counts as that role (itself when it is one).
+    pub fn promoted(&mut self, index: usize, role: Role) {
+        let p = &mut self.pieces[index];
+        p.acting = (p.piece.role != role).then_some(role);
     }
 
     // ── What the camera sees ─────────────────────────────────────────────
@@ -625,6 +660,7 @@ fn spawn_piece(
         diameter_mm: shape.diameter_mm,
         held: false,
         reserve,
+        acting: None,
     }
 }
 

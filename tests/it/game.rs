@@ -398,6 +398,62 @@ fn a_hand_reaching_in_during_a_robot_move_pauses_the_arm() {
 }
 
 #[test]
+fn under_promotions_with_nothing_captured_play_on_with_stand_ins() {
+    // Neither side has lost a piece: a rook, a bishop and a knight are
+    // promoted to all the same, with the spares there are (reserve queens,
+    // the first promoted pawn), and the records say which stood in.
+    let out = std::env::temp_dir().join(format!("marineblue-it-{}-stand-ins", std::process::id()));
+    let Some(r) = play_json(&[
+        "replay",
+        "tests/data/under-promotions.pgn",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]) else {
+        return;
+    };
+    assert_eq!(r["termination"], "end-of-pgn");
+    assert_eq!(r["unrecovered_faults"], 0, "{}", r["faults"]);
+    assert_eq!(r["plies"], 5);
+    let stand_ins: Vec<(String, Option<String>)> = r["moves"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| {
+            (
+                m["san"].as_str().unwrap().to_string(),
+                m["stand_in"].as_str().map(str::to_string),
+            )
+        })
+        .collect();
+    let said = |san: &str| {
+        stand_ins
+            .iter()
+            .find(|(s, _)| s == san)
+            .and_then(|(_, w)| w.clone())
+            .unwrap_or_default()
+    };
+    assert_eq!(
+        said("a8=R"),
+        "a White Queen from the reserve stands for the Rook"
+    );
+    assert_eq!(
+        said("b8=B"),
+        "a White Pawn from graveyard slot 1 stands for the Bishop"
+    );
+    assert_eq!(
+        said("h1=N"),
+        "a Black Queen from the reserve stands for the Knight"
+    );
+    // The twin counts each stand-in as what it stands for.
+    assert_eq!(
+        r["true_final_board"].as_str().unwrap(),
+        r["final_fen"].as_str().unwrap().split(' ').next().unwrap()
+    );
+    let _ = std::fs::remove_dir_all(out);
+}
+
+#[test]
 fn the_twin_measures_whether_a_hand_is_over_the_board() {
     use marineblue::game::seams::TwinExtras;
     let scene = default_scene();
