@@ -50,6 +50,22 @@ pub struct BenchReport {
     pub placement_max_neighbour_disturbance_mm: Option<f64>,
     pub placement_knocked_over: usize,
     pub placement_failed_moves: usize,
+    /// The robot's moves of every regression game, played twice (the robot
+    /// White, then Black) against the hand with its placement scatter:
+    /// captures, castling, en passant, promotions (stand-ins included).
+    pub real_game_placement_moves: usize,
+    /// Largest / mean / 95th-percentile distance of the robot's placed
+    /// piece from its square's centre in those games, mm.
+    pub real_game_placement_max_mm: Option<f64>,
+    pub real_game_placement_mean_mm: Option<f64>,
+    pub real_game_placement_p95_mm: Option<f64>,
+    /// Largest displacement of a piece on the board the robot's move did
+    /// not touch, mm.
+    pub real_game_max_neighbour_disturbance_mm: Option<f64>,
+    pub real_game_knocked_over: usize,
+    /// Robot moves after which the board was not the game's (each ends
+    /// that game's run).
+    pub real_game_failed_moves: usize,
     /// The default `play` game (built-in engines, robot Black), wall seconds.
     pub game_wall_s: Option<f64>,
     /// Its simulated seconds per wall second.
@@ -96,6 +112,11 @@ pub fn run(scene: &Scene, scene_path: &std::path::Path) -> Result<BenchReport, S
         "placement",
         placement(scene, 200).and_then(Placement::checked),
     );
+    let real = take(
+        f,
+        "real-game placement",
+        placement_in_games(scene).and_then(Placement::checked),
+    );
     let cpu0 = cpu_seconds();
     let g = take(f, "game", default_game(scene));
     let game_cpu_s = cpu_seconds() - cpu0;
@@ -118,6 +139,7 @@ pub fn run(scene: &Scene, scene_path: &std::path::Path) -> Result<BenchReport, S
         Some(robix_rate),
         Some(engine_rate),
         Some(p),
+        Some(real),
         Some(g),
         Some(sitl),
     ) = (
@@ -128,6 +150,7 @@ pub fn run(scene: &Scene, scene_path: &std::path::Path) -> Result<BenchReport, S
         robix_rate,
         engine_rate,
         p,
+        real,
         g,
         sitl,
     )
@@ -153,6 +176,13 @@ pub fn run(scene: &Scene, scene_path: &std::path::Path) -> Result<BenchReport, S
         placement_max_neighbour_disturbance_mm: Some(p.max_neighbour_mm),
         placement_knocked_over: p.knocked_over,
         placement_failed_moves: p.failed,
+        real_game_placement_moves: real.moves,
+        real_game_placement_max_mm: Some(real.max_mm),
+        real_game_placement_mean_mm: Some(real.mean_mm),
+        real_game_placement_p95_mm: Some(real.p95_mm),
+        real_game_max_neighbour_disturbance_mm: Some(real.max_neighbour_mm),
+        real_game_knocked_over: real.knocked_over,
+        real_game_failed_moves: real.failed,
         game_wall_s: Some(g.wall_seconds),
         game_sim_to_wall: Some(g.sim_to_wall),
         game_plies: g.plies,
@@ -369,6 +399,7 @@ pub struct Placement {
     pub moves: usize,
     pub max_mm: f64,
     pub mean_mm: f64,
+    pub p95_mm: f64,
     pub max_neighbour_mm: f64,
     pub knocked_over: usize,
     pub failed: usize,
@@ -490,14 +521,125 @@ pub fn placement(scene: &Scene, n: usize) -> Result<Placement, String> {
             board = world.true_board();
         }
     }
-    let max = errs.iter().cloned().fold(0.0, f64::max);
-    let mean = errs.iter().sum::<f64>() / errs.len().max(1) as f64;
+    let (max, mean, p95) = spread(&mut errs);
     Ok(Placement {
         moves: errs.len() + failed,
         max_mm: max,
         mean_mm: mean,
+        p95_mm: p95,
         max_neighbour_mm: max_nb,
         knocked_over: world.knocked_over(),
+        failed,
+    })
+}
+
+/// Max, mean and 95th percentile (nearest rank) of some errors.
+fn spread(errs: &mut [f64]) -> (f64, f64, f64) {
+    errs.sort_by(f64::total_cmp);
+    let n = errs.len();
+    if n == 0 {
+        return (0.0, 0.0, 0.0);
+    }
+    let p95 = errs[((n as f64 * 0.95).ceil() as usize).clamp(1, n) - 1];
+    (errs[n - 1], errs.iter().sum::<f64>() / n as f64, p95)
+}
+
+/// The robot's moves of every regression game, the robot playing White and
+/// then Black, the other side played by the hand (with its scatter): the
+/// calibrated arm through planner, command layer and Robix, no camera
+/// (placement is what is measured; vision has its own figures).
+///
+/// # Errors
+/// Calibration failed or the regression games do not parse.
+pub fn placement_in_games(scene: &Scene) -> Result<Placement, String> {
+    use shakmaty::{Color, Move, Position};
+    let cal = crate::rig::calibrate_robot(scene, scene.seed).map_err(|e| e.to_string())?;
+    let games = crate::pgn::parse(REGRESSION_PGN).map_err(|e| e.to_string())?;
+    let (mut errs, mut failed, mut max_nb, mut knocked) = (Vec::new(), 0usize, 0.0f64, 0usize);
+    for (g, game) in games.iter().enumerate() {
+        for robot in [Color::White, Color::Black] {
+            let mut arm = crate::rig::RobotArm::new(scene, cal.clone());
+            let mut pos = game.start.clone();
+            let seed = scene.seed ^ ((g as u64) << 8 | robot as u64);
+            let mut world = World::new(scene, pos.board(), seed);
+            world.settle(1.0);
+            for mv in &game.moves {
+                let board = pos.board().clone();
+                if pos.turn() != robot {
+                    arm.note_other_move(&board, mv);
+                    if !world.hand_play(mv) {
+                        failed += 1;
+                        break;
+                    }
+                    world.run_hand(120.0);
+                    world.settle(1.0);
+                    pos.play_unchecked(*mv);
+                    if world.true_board() != *pos.board() {
+                        // The hand's own slip: not the robot's figure; this run ends.
+                        break;
+                    }
+                    continue;
+                }
+                // The squares the move touches; every other piece on the
+                // board is a bystander whose displacement is measured.
+                let touched: Vec<Square> = match *mv {
+                    Move::Castle { king, rook } => vec![king, rook],
+                    Move::EnPassant { from, to } => {
+                        vec![from, to, Square::from_coords(to.file(), from.rank())]
+                    }
+                    _ => vec![mv.from().unwrap_or(mv.to()), mv.to()],
+                };
+                let bystanders: Vec<(usize, [f64; 3])> = board
+                    .occupied()
+                    .into_iter()
+                    .filter(|sq| !touched.contains(sq))
+                    .filter_map(|sq| world.piece_on(sq))
+                    .map(|i| (i, world.piece_pose_mm(i).0))
+                    .collect();
+                let ran = arm
+                    .script_for(&board, mv)
+                    .map_err(|e| e.to_string())
+                    .and_then(|s| arm.run_on(&mut world, &s).map_err(|e| e.to_string()));
+                world.settle(1.0);
+                pos.play_unchecked(*mv);
+                for (i, before) in &bystanders {
+                    let a = world.piece_pose_mm(*i).0;
+                    max_nb = max_nb.max((a[0] - before[0]).hypot(a[1] - before[1]));
+                }
+                let placed = match *mv {
+                    Move::Castle { king, rook } => {
+                        shakmaty::CastlingSide::from_king_side(rook > king).king_to(robot)
+                    }
+                    _ => mv.to(),
+                };
+                if ran.is_err() || world.true_board() != *pos.board() {
+                    if std::env::var_os("MARINEBLUE_DEBUG").is_some() {
+                        eprintln!(
+                            "game {} robot {robot:?} {mv}: {:?}; board {} expected {}",
+                            g + 1,
+                            ran.err(),
+                            world.true_board(),
+                            pos.board()
+                        );
+                    }
+                    failed += 1;
+                    break;
+                }
+                if let Some(i) = world.piece_on(placed) {
+                    errs.push(world.offset_from_square_mm(i, placed));
+                }
+            }
+            knocked += world.knocked_over();
+        }
+    }
+    let (max, mean, p95) = spread(&mut errs);
+    Ok(Placement {
+        moves: errs.len() + failed,
+        max_mm: max,
+        mean_mm: mean,
+        p95_mm: p95,
+        max_neighbour_mm: max_nb,
+        knocked_over: knocked,
         failed,
     })
 }

@@ -84,6 +84,12 @@ pub fn robot_layout(scene: &Scene) -> Layout {
         diameters_mm: roles.map(|r| p.shape(r).diameter_mm),
         grip_below_top_mm: scene.arm.gripper.grip_below_top_mm,
         carry_clearance_mm: scene.arm.carry_clearance_mm,
+        robot_from_table: {
+            // The mounting drawing: the base's place and heading on the table.
+            let b = scene.arm.base_mm;
+            let (s, c) = scene.arm.base_heading_deg.to_radians().sin_cos();
+            [c, s, -(b[0] * c + b[1] * s), -s, c, b[0] * s - b[1] * c]
+        },
     }
 }
 

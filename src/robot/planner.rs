@@ -41,6 +41,13 @@ pub struct Layout {
     pub diameters_mm: [f64; 6],
     pub grip_below_top_mm: f64,
     pub carry_clearance_mm: f64,
+    /// The robot frame ← the table's frame, from the drawing of where the
+    /// arm is mounted on the table (affine `[a, b, c, d, e, f]`: x' = a·x +
+    /// b·y + c, y' = d·x + e·y + f). The graveyards and reserve queens stand
+    /// on the table, not on the board: a board turned or moved on the table
+    /// leaves them where they are, so they are not reached through the
+    /// board's trained map.
+    pub robot_from_table: [f64; 6],
 }
 
 impl Layout {
@@ -57,7 +64,27 @@ impl Layout {
         let tallest = self.heights_mm.iter().cloned().fold(0.0, f64::max);
         tallest + self.carry_clearance_mm + self.grasp_height(role)
     }
-    /// A place's centre in the board frame of the drawing, mm.
+    /// A place's centre in the robot frame, mm: a square through the
+    /// board's trained map `board_map` (board frame → robot frame), a
+    /// table-fixed place (graveyard slot, reserve) through the table's
+    /// drawing.
+    pub fn robot_point(&self, place: Place, board_map: &dyn Fn([f64; 2]) -> [f64; 2]) -> [f64; 2] {
+        let p = self.board_point(place);
+        match place {
+            Place::Square(_) => board_map(p),
+            Place::Graveyard { .. } | Place::Reserve(_) => {
+                let m = self.robot_from_table;
+                [
+                    m[0] * p[0] + m[1] * p[1] + m[2],
+                    m[3] * p[0] + m[4] * p[1] + m[5],
+                ]
+            }
+        }
+    }
+
+    /// A place's centre in the board frame of the drawing, mm (a
+    /// table-fixed place: where it is on the table, in the frame the board
+    /// would have standing where the drawing puts it).
     pub fn board_point(&self, place: Place) -> [f64; 2] {
         match place {
             Place::Square(sq) => [
@@ -338,7 +365,8 @@ pub const RELEASE_ABOVE_MM: f64 = 1.0;
 
 /// Steps for transfers: over the source at carry height, down, close, up,
 /// over the target, down, open, up; park at the end. `robot_point` maps a
-/// board-frame point (mm) to the robot frame (the calibration's training).
+/// board-frame point (mm) to the robot frame (the calibration's training);
+/// table-fixed places go through the layout's table drawing.
 pub fn steps(
     transfers: &[Transfer],
     layout: &Layout,
@@ -348,8 +376,8 @@ pub fn steps(
     for t in transfers {
         let carry = layout.carry_height(t.role);
         let grasp = layout.grasp_height(t.role);
-        let from = robot_point(layout.board_point(t.from));
-        let to = robot_point(layout.board_point(t.to));
+        let from = layout.robot_point(t.from, robot_point);
+        let to = layout.robot_point(t.to, robot_point);
         let d = layout.diameter(t.role);
         s.push(Step::Open { diameter_mm: d });
         s.push(Step::Over {
@@ -461,6 +489,43 @@ mod tests {
                 .unwrap_err()
                 .to_string(),
             "no spare piece of White (graveyard or reserve) to stand for the Rook"
+        );
+    }
+
+    #[test]
+    fn table_places_go_through_the_table_drawing_squares_through_the_board_map() {
+        let layout = Layout {
+            white_slots_mm: vec![[-37.0, 230.0]],
+            black_slots_mm: vec![[277.0, 230.0]],
+            white_reserve_mm: [-37.0, 262.0],
+            black_reserve_mm: [277.0, 262.0],
+            square_mm: 30.0,
+            heights_mm: [24.0; 6],
+            diameters_mm: [16.0; 6],
+            grip_below_top_mm: 7.0,
+            carry_clearance_mm: 12.0,
+            // Robot frame = table frame shifted by (−100, −300).
+            robot_from_table: [1.0, 0.0, -100.0, 0.0, 1.0, -300.0],
+        };
+        // A board map that turns everything (a board turned on the table).
+        let turned = |p: [f64; 2]| [-p[1], p[0]];
+        assert_eq!(
+            layout.robot_point(Place::Reserve(Color::White), &turned),
+            [-137.0, -38.0]
+        );
+        assert_eq!(
+            layout.robot_point(
+                Place::Graveyard {
+                    color: Color::Black,
+                    slot: 0
+                },
+                &turned
+            ),
+            [177.0, -70.0]
+        );
+        assert_eq!(
+            layout.robot_point(Place::Square(Square::A1), &turned),
+            [-15.0, 15.0]
         );
     }
 

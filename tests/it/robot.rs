@@ -135,3 +135,17 @@ fn placement_accuracy_over_a_tour_of_the_board() {
     assert!(p.max_mm <= 3.0 && p.mean_mm <= 1.5, "{p:?}");
     assert!(p.max_neighbour_mm <= 1.0, "{p:?}");
 }
+
+#[test]
+fn a_board_turned_on_the_table_leaves_the_graveyards_and_reserve_where_the_robot_reaches() {
+    // The board turned 4° and moved 10 mm: the robot's captures, castlings,
+    // en passants and promotions of every regression game (both colours)
+    // go to graveyards and reserve queens that stand on the table, reached
+    // through the table's drawing, not the board's trained map.
+    let scene = marineblue::scene::Scene::load(&repo_path("scenes/shifted-camera.toml"))
+        .expect("scene loads");
+    let p = marineblue::bench::placement_in_games(&scene).unwrap();
+    assert!(p.moves >= 400, "{p:?}");
+    assert_eq!((p.failed, p.knocked_over), (0, 0), "{p:?}");
+    assert!(p.max_mm < 3.0, "{p:?}");
+}
