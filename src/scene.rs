@@ -272,12 +272,23 @@ pub struct Gripper {
     pub grip_below_top_mm: f64,
     /// Inner radius of the hemispherical cups, mm.
     pub cup_radius_mm: f64,
-    /// Largest offset of the piece axis from the gripper axis that the cups
-    /// still centre, mm. Physically: the cup's inner radius minus the piece's
-    /// radius at the grip plus the cup's lead-in; beyond it a finger lands on
-    /// the piece and pushes it instead of holding it.
-    pub capture_radius_mm: f64,
+    /// Width of the lead-in chamfer round the cups' mouths, mm.
+    pub cup_chamfer_mm: f64,
     pub rgb: Rgb,
+}
+
+impl Gripper {
+    /// Largest offset of a piece's axis from the gripper axis that the
+    /// cups still centre, for a head of `head_diameter_mm`: the head's far
+    /// edge must come inside the chamfered mouth, so cup radius + chamfer −
+    /// head radius (0 for a head the cups cannot enclose). Beyond it a
+    /// finger lands on the head and pushes or tips the piece.
+    pub fn capture_radius_mm(&self, head_diameter_mm: f64) -> f64 {
+        if head_diameter_mm / 2.0 > self.cup_radius_mm {
+            return 0.0;
+        }
+        (self.cup_radius_mm + self.cup_chamfer_mm - head_diameter_mm / 2.0).max(0.0)
+    }
 }
 
 /// The hidden true map of one servo: joint angle (°) of position units u,
@@ -858,12 +869,32 @@ impl Scene {
         v.positive("arm.gripper.finger_thickness_mm", g.finger_thickness_mm);
         v.positive("arm.gripper.finger_width_mm", g.finger_width_mm);
         v.positive("arm.gripper.cup_radius_mm", g.cup_radius_mm);
-        v.positive("arm.gripper.capture_radius_mm", g.capture_radius_mm);
-        if g.capture_radius_mm > g.cup_radius_mm {
+        if !(g.cup_chamfer_mm >= 0.0 && g.cup_chamfer_mm < g.cup_radius_mm) {
             v.fail(
-                "arm.gripper.capture_radius_mm",
-                "cannot exceed the cup radius: the cups centre only what they enclose".into(),
+                "arm.gripper.cup_chamfer_mm",
+                format!(
+                    "must be at least 0 and less than the cup radius {} mm, got {}",
+                    g.cup_radius_mm, g.cup_chamfer_mm
+                ),
             );
+        }
+        for (name, shape) in [
+            ("pawn", &self.pieces.pawn),
+            ("knight", &self.pieces.knight),
+            ("bishop", &self.pieces.bishop),
+            ("rook", &self.pieces.rook),
+            ("queen", &self.pieces.queen),
+            ("king", &self.pieces.king),
+        ] {
+            if shape.diameter_mm / 2.0 > g.cup_radius_mm {
+                v.fail(
+                    "arm.gripper.cup_radius_mm",
+                    format!(
+                        "the cups ({} mm) cannot enclose the {name}'s {} mm head",
+                        g.cup_radius_mm, shape.diameter_mm
+                    ),
+                );
+            }
         }
         if a.servos.len() != 5 {
             v.fail(

@@ -8,7 +8,8 @@
 //!
 //! **Grasp model: attach on contact, with a physically argued capture
 //! radius.** While the gripper closes, a piece whose axis lies within
-//! `arm.gripper.capture_radius_mm` of the gripper axis, with the grasp point
+//! its capture radius of the gripper axis (`scene::Gripper::capture_radius_mm`:
+//! cup radius + chamfer − head radius, per piece type), with the grasp point
 //! between 40 % of its height and its top, is taken once the fingers reach its
 //! diameter: the hemispherical cups then centre it over `CENTRING_S` and it
 //! hangs plumb from them (the cups hold its head like a ball joint). A piece
@@ -351,12 +352,13 @@ impl SimArm {
         if !closing {
             return;
         }
-        let cap = self.geometry.gripper.capture_radius_mm;
+        let gripper = &self.geometry.gripper;
         let mut best: Option<(usize, f64)> = None;
         for (i, p) in pieces.iter().enumerate() {
             if p.held {
                 continue;
             }
+            let cap = gripper.capture_radius_mm(p.diameter_mm);
             let body = &world.bodies[p.body];
             let c = body.translation();
             let up = *body.rotation() * Vector::Z;

@@ -188,3 +188,140 @@ fn hand_takes_a_knight_from_between_bishop_and_rook_without_touching_them() {
         }
     }
 }
+
+/// What a close of the gripper at a square's centre did to a piece standing
+/// `offset_mm` off it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum GraspOutcome {
+    /// Lifted in the cups, centred on the gripper axis.
+    Held,
+    /// Not lifted; pushed this far, or tipped, or untouched.
+    Pushed,
+    Tipped,
+    Missed,
+}
+
+fn grasp_off_centre(role: Role, offset_mm: f64, along_faces: bool) -> GraspOutcome {
+    let scene = default_scene();
+    let mut board = shakmaty::Board::empty();
+    board.set_piece_at(
+        Square::D4,
+        shakmaty::Piece {
+            color: shakmaty::Color::White,
+            role,
+        },
+    );
+    let aim = frames::square_center_mm(&scene, 3, 3);
+    let grasp = reach::grasp_height_mm(&scene, role);
+    let carry = reach::carry_height_mm(&scene, role);
+    // The servos' dead band and backlash put the gripper a little off its
+    // aim: where its axis really comes down, from the same (deterministic)
+    // motion over an empty board.
+    let axis = {
+        let mut dry = World::new(&scene, &shakmaty::Board::empty(), 1);
+        dry.settle(1.0);
+        let open = gripper_units_for_opening(&dry, 30.0);
+        arm_to(&mut dry, aim, carry, open);
+        arm_vertical(&mut dry, aim, carry, grasp, open);
+        let pose = dry.arm.pose();
+        let h = pose.headings_rad[2];
+        let g = pose.grasp_mm;
+        // Along the finger faces (the gripper's heading) closing cannot
+        // correct an offset: the cups alone decide. Across them the
+        // closing fingers sweep the piece towards the axis.
+        let dir = if along_faces {
+            [h.cos(), h.sin()]
+        } else {
+            [-h.sin(), h.cos()]
+        };
+        ([g[0], g[1]], dir)
+    };
+    let (axis, dir) = axis;
+    let mut w = World::new(&scene, &board, 1);
+    w.settle(1.0);
+    let i = w.piece_on(Square::D4).unwrap();
+    let (c, _) = w.piece_pose_mm(i);
+    w.nudge_piece(
+        i,
+        [
+            axis[0] + offset_mm * dir[0] - c[0],
+            axis[1] + offset_mm * dir[1] - c[1],
+        ],
+    );
+    w.settle(1.0);
+    let (c0, _) = w.piece_pose_mm(i);
+    let open = gripper_units_for_opening(&w, 30.0);
+    let shut = gripper_units_for_opening(&w, 4.0);
+    arm_to(&mut w, aim, carry, open);
+    arm_vertical(&mut w, aim, carry, grasp, open);
+    arm_to(&mut w, aim, grasp, shut);
+    w.run_for(0.3);
+    arm_vertical(&mut w, aim, grasp, carry, shut);
+    if w.location(i) == Location::Held {
+        let (c, _) = w.piece_pose_mm(i);
+        let g = w.arm.pose().grasp_mm;
+        let off = (c[0] - g[0]).hypot(c[1] - g[1]);
+        assert!(
+            off < 0.5,
+            "{role:?} at {offset_mm} mm: held {off:.2} mm off the axis"
+        );
+        return GraspOutcome::Held;
+    }
+    w.settle(2.0);
+    let (c, tilt) = w.piece_pose_mm(i);
+    let moved = (c[0] - c0[0]).hypot(c[1] - c0[1]);
+    if tilt > 10.0 {
+        GraspOutcome::Tipped
+    } else if moved > 0.5 {
+        GraspOutcome::Pushed
+    } else {
+        GraspOutcome::Missed
+    }
+}
+
+#[test]
+fn each_piece_type_is_captured_within_its_own_radius_and_disturbed_beyond() {
+    // Capture radius = cup radius + chamfer − head radius (11 + 3.5 − r):
+    // pawn 6.5 mm, knight/bishop/rook 5.5 mm, queen/king 4.5 mm.
+    let scene = default_scene();
+    let mut table = Vec::new();
+    for role in [
+        Role::Pawn,
+        Role::Knight,
+        Role::Bishop,
+        Role::Rook,
+        Role::Queen,
+        Role::King,
+    ] {
+        let radius = scene
+            .arm
+            .gripper
+            .capture_radius_mm(scene.pieces.shape(role).diameter_mm);
+        for offset in [0.0, 3.0, 5.0, 7.0, 9.0] {
+            let along = grasp_off_centre(role, offset, true);
+            let across = grasp_off_centre(role, offset, false);
+            table.push(format!(
+                "{role:?} {offset} mm: along the finger faces {along:?}, across them {across:?}"
+            ));
+            if offset <= radius {
+                assert_eq!(
+                    along,
+                    GraspOutcome::Held,
+                    "{role:?} at {offset} mm (radius {radius})"
+                );
+            } else {
+                assert_ne!(
+                    along,
+                    GraspOutcome::Held,
+                    "{role:?} at {offset} mm (radius {radius})"
+                );
+            }
+            // Across the faces the fingers centre what the cups would:
+            // never less than along them.
+            if along == GraspOutcome::Held {
+                assert_eq!(across, GraspOutcome::Held, "{role:?} at {offset} mm across");
+            }
+        }
+    }
+    eprintln!("{}", table.join("\n"));
+}
