@@ -227,14 +227,7 @@ impl Camera {
                     half_height,
                 } => ([radius, radius, half_height], &mut self.cylinders),
             };
-            let t = v.pose.translation;
-            let q = v.pose.rotation;
-            let iso = nalgebra::Isometry3::from_parts(
-                Translation3::new(t.x as f64 * 1e3, t.y as f64 * 1e3, t.z as f64 * 1e3),
-                UnitQuaternion::from_quaternion(Quaternion::new(
-                    q.w as f64, q.x as f64, q.y as f64, q.z as f64,
-                )),
-            );
+            let iso = board_from_visual_mm(v);
             let s_mm = scale.map(|s| s as f64 * 1e3);
             let m = iso.to_homogeneous()
                 * Matrix4::new_nonuniform_scaling(&nalgebra::Vector3::new(
@@ -283,6 +276,19 @@ impl Camera {
     }
 }
 
+/// A visual's pose (metres, single precision, as the physics has it) in
+/// millimetres, double precision.
+fn board_from_visual_mm(v: &Visual) -> nalgebra::Isometry3<f64> {
+    let t = v.pose.translation;
+    let q = v.pose.rotation;
+    nalgebra::Isometry3::from_parts(
+        Translation3::new(t.x as f64 * 1e3, t.y as f64 * 1e3, t.z as f64 * 1e3),
+        UnitQuaternion::from_quaternion(Quaternion::new(
+            q.w as f64, q.x as f64, q.y as f64, q.z as f64,
+        )),
+    )
+}
+
 /// sRGB-encoded value → linear light (as the shader decodes albedos).
 fn srgb_to_linear(c: f64) -> f64 {
     if c <= 0.04045 {
@@ -303,15 +309,7 @@ fn fills_view(model: &CameraModel, v: &Visual) -> bool {
     let Some(inv) = model.clip_from_board().try_inverse() else {
         return false;
     };
-    let t = v.pose.translation;
-    let q = v.pose.rotation;
-    let local_from_board = nalgebra::Isometry3::from_parts(
-        Translation3::new(t.x as f64 * 1e3, t.y as f64 * 1e3, t.z as f64 * 1e3),
-        UnitQuaternion::from_quaternion(Quaternion::new(
-            q.w as f64, q.x as f64, q.y as f64, q.z as f64,
-        )),
-    )
-    .inverse();
+    let local_from_board = board_from_visual_mm(v).inverse();
     let (hx, hy, hz) = (
         half.x as f64 * 1e3,
         half.y as f64 * 1e3,

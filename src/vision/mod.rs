@@ -92,6 +92,18 @@ impl Vision {
     ///
     /// # Errors
     /// Wrong frame size for the calibration, or no board in the frame.
+    /// The frame's size, if it is the calibration's.
+    fn check_size(&self, frame: &RgbImage) -> Result<(u32, u32), VisionError> {
+        let (w, h) = frame.dimensions();
+        if [w, h] != self.calibration.resolution {
+            return Err(VisionError::WrongSize {
+                expected: self.calibration.resolution,
+                got: [w, h],
+            });
+        }
+        Ok((w, h))
+    }
+
     /// Each square's evidence in `frame` with the frame corners of an
     /// earlier reading, for a frame whose own corners cannot be found
     /// (something covers a corner of the board's frame — the robot's own
@@ -106,19 +118,8 @@ impl Vision {
         frame: &RgbImage,
         corners: &ImageCorners,
     ) -> Result<[[SquareEvidence; 8]; 8], VisionError> {
-        let (w, h) = frame.dimensions();
-        if [w, h] != self.calibration.resolution {
-            return Err(VisionError::WrongSize {
-                expected: self.calibration.resolution,
-                got: [w, h],
-            });
-        }
-        let homography = board::board_homography(
-            corners,
-            self.calibration.orientation(),
-            self.calibration.frame_ratio,
-        )
-        .ok_or(BoardError::Implausible { sides: [0.0; 4] })?;
+        let (w, h) = self.check_size(frame)?;
+        let homography = homography(&self.calibration, corners)?;
         self.map.width = w;
         self.map.height = h;
         let mut classes = LazyClasses::new(
@@ -138,13 +139,7 @@ impl Vision {
     }
 
     pub fn analyse(&mut self, frame: &RgbImage) -> Result<Reading, VisionError> {
-        let (w, h) = frame.dimensions();
-        if [w, h] != self.calibration.resolution {
-            return Err(VisionError::WrongSize {
-                expected: self.calibration.resolution,
-                got: [w, h],
-            });
-        }
+        let (w, h) = self.check_size(frame)?;
         self.map.width = w;
         self.map.height = h;
         let mut classes = LazyClasses::new(
@@ -155,12 +150,7 @@ impl Vision {
             &mut self.map.classes,
         );
         let corners = board::find_corners(&mut classes, &mut self.scratch)?;
-        let homography = board::board_homography(
-            &corners,
-            self.calibration.orientation(),
-            self.calibration.frame_ratio,
-        )
-        .ok_or(BoardError::Implausible { sides: [0.0; 4] })?;
+        let homography = homography(&self.calibration, &corners)?;
         let (occupancy, evidence) = board::occupancy(
             &mut classes,
             &homography,
@@ -179,4 +169,14 @@ impl Vision {
             occluded,
         })
     }
+}
+
+/// Board (squares) → pixels for frame corners, in the calibration's
+/// orientation.
+fn homography(
+    calibration: &VisionCalibration,
+    corners: &ImageCorners,
+) -> Result<Homography, VisionError> {
+    board::board_homography(corners, calibration.orientation(), calibration.frame_ratio)
+        .ok_or(BoardError::Implausible { sides: [0.0; 4] }.into())
 }
