@@ -254,7 +254,11 @@ fn play_one(cfg: &RunConfig, g: &PlannedGame) -> Value {
             }
             line["placement_errors_mm"] = json!(placements);
             line["faults_by_kind"] = Value::Object(by_kind);
-            line["safety_pauses"] = json!(safety.len());
+            // The game's own count of pauses (a ply may pause more than
+            // once); from a game that does not give it, one per safety fault.
+            line["safety_pauses"] = r["safety_pauses"]
+                .as_u64()
+                .map_or_else(|| json!(safety.len()), |n| json!(n));
             line["false_safety_pauses"] = json!(false_pauses);
             line["status"] = json!(if complete { "complete" } else { "fault" });
             if !complete {

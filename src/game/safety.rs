@@ -31,6 +31,12 @@ pub const CLEAR_TIMEOUT_S: f64 = 60.0;
 /// A single square this covered by something unknown is an intruder even
 /// with no covered neighbour.
 pub const SINGLE_SQUARE_SHARE: f64 = 0.5;
+/// When at least this share of one square colour's squares (the arm's
+/// aside) reads as unknown while at most [`LIGHT_SIGNATURE_OTHER`] of the
+/// other colour's does, that colour is off its trained colour in this
+/// frame's light, and its unknown pixels are not taken for an intruder.
+pub const LIGHT_SIGNATURE_SHARE: f64 = 0.4;
+pub const LIGHT_SIGNATURE_OTHER: f64 = 0.15;
 
 /// Whether the evidence shows something over the board beyond the arm's
 /// squares: a square with more than [`INTRUDER_SHARE`] of unknown colour
@@ -40,10 +46,38 @@ pub const SINGLE_SQUARE_SHARE: f64 = 0.5;
 /// little off their colours — what a change of light or exposure does to
 /// the whole board at once — are not an intruder.
 pub fn intruder(evidence: &[[SquareEvidence; 8]; 8], arm: &[[bool; 8]; 8]) -> bool {
+    // The light's signature: the squares of one colour read as unknown all
+    // over the board at once (the frame's light level has moved them off
+    // their trained colour) while the other colour's squares do not.
+    // Anything that reaches in covers squares of both colours alike.
+    let light_square = |r: usize, f: usize| (r + f) % 2 == 1;
+    let share_covered = |light: bool| {
+        let (mut n, mut covered) = (0usize, 0usize);
+        for (r, row) in evidence.iter().enumerate() {
+            for (f, e) in row.iter().enumerate() {
+                if light_square(r, f) == light && !arm[r][f] {
+                    n += 1;
+                    covered += (e.other > INTRUDER_SHARE) as usize;
+                }
+            }
+        }
+        covered as f64 / n.max(1) as f64
+    };
+    let (light, dark) = (share_covered(true), share_covered(false));
+    let off_colour =
+        |c: f64, other: f64| c >= LIGHT_SIGNATURE_SHARE && other <= LIGHT_SIGNATURE_OTHER;
+    let ignored = |r: usize, f: usize| {
+        if light_square(r, f) {
+            off_colour(light, dark)
+        } else {
+            off_colour(dark, light)
+        }
+    };
     let over = |r: i32, f: i32, share: f64| {
         (0..8).contains(&r)
             && (0..8).contains(&f)
             && !arm[r as usize][f as usize]
+            && !ignored(r as usize, f as usize)
             && evidence[r as usize][f as usize].other > share
     };
     (0..8).any(|r| {
@@ -258,6 +292,24 @@ mod tests {
             (2, 7, 0.26),
         ]);
         assert!(!intruder(&dim, &no_arm));
+        // A frame whose light moved the empty light squares off their
+        // colour (measured in `dim.toml`, seed 7): unknown on 16 light
+        // squares, none on the dark ones — the light, not an intruder.
+        let mut lit = [[SquareEvidence::default(); 8]; 8];
+        for (r, row) in lit.iter_mut().enumerate().take(6).skip(2) {
+            for (f, e) in row.iter_mut().enumerate() {
+                if (r + f) % 2 == 1 {
+                    e.other = 0.85;
+                }
+            }
+        }
+        assert!(!intruder(&lit, &no_arm));
+        // The same frame with the hand over b1–c2 (both colours): an intruder.
+        let mut lit_hand = lit;
+        for (f, r, share) in [(1, 0, 0.87), (2, 0, 0.98), (1, 1, 0.87), (2, 1, 1.0)] {
+            lit_hand[r][f].other = share;
+        }
+        assert!(intruder(&lit_hand, &no_arm));
         // One square mostly covered, or two side by side a little.
         assert!(intruder(&board(&[(4, 4, 0.7)]), &no_arm));
         assert!(intruder(&board(&[(4, 4, 0.3), (4, 5, 0.3)]), &no_arm));
