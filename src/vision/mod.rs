@@ -120,15 +120,7 @@ impl Vision {
     ) -> Result<[[SquareEvidence; 8]; 8], VisionError> {
         let (w, h) = self.check_size(frame)?;
         let homography = homography(&self.calibration, corners)?;
-        self.map.width = w;
-        self.map.height = h;
-        let mut classes = LazyClasses::new(
-            frame.as_raw(),
-            w as usize,
-            h as usize,
-            &self.classifier,
-            &mut self.map.classes,
-        );
+        let mut classes = lazy_classes(frame, (w, h), &self.classifier, &mut self.map);
         Ok(board::occupancy(
             &mut classes,
             &homography,
@@ -140,15 +132,7 @@ impl Vision {
 
     pub fn analyse(&mut self, frame: &RgbImage) -> Result<Reading, VisionError> {
         let (w, h) = self.check_size(frame)?;
-        self.map.width = w;
-        self.map.height = h;
-        let mut classes = LazyClasses::new(
-            frame.as_raw(),
-            w as usize,
-            h as usize,
-            &self.classifier,
-            &mut self.map.classes,
-        );
+        let mut classes = lazy_classes(frame, (w, h), &self.classifier, &mut self.map);
         let corners = board::find_corners(&mut classes, &mut self.scratch)?;
         let homography = homography(&self.calibration, &corners)?;
         let (occupancy, evidence) = board::occupancy(
@@ -179,4 +163,22 @@ fn homography(
 ) -> Result<Homography, VisionError> {
     board::board_homography(corners, calibration.orientation(), calibration.frame_ratio)
         .ok_or(BoardError::Implausible { sides: [0.0; 4] }.into())
+}
+
+/// The frame's classes, computed on demand into `map`'s reused buffer.
+fn lazy_classes<'a>(
+    frame: &'a RgbImage,
+    (w, h): (u32, u32),
+    classifier: &'a Classifier,
+    map: &'a mut ClassMap,
+) -> LazyClasses<'a> {
+    map.width = w;
+    map.height = h;
+    LazyClasses::new(
+        frame.as_raw(),
+        w as usize,
+        h as usize,
+        classifier,
+        &mut map.classes,
+    )
 }
