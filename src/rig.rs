@@ -118,13 +118,18 @@ pub fn robot_plan(scene: &Scene) -> CalibrationPlan {
     let corner_squares_board_mm =
         robot_cal::CORNERS.map(|sq| nominal::square_center_board(scene, sq));
     let z = layout.grasp_height(shakmaty::Role::Pawn);
-    let jog_starts = corner_squares_board_mm.map(|p| {
-        let r = crate::sim::reach::robot_from_board(scene, p);
-        match nominal_arm.solve(r, z) {
-            kinematics::IkResult::Reachable(s) => nominal::units_for_joints(scene, &s.joints_deg),
-            _ => [0; 4],
-        }
-    });
+    // Where the drawings put a point of the table (a corner of the board as
+    // drawn, a mark), seen from the base as drawn, and the nominal pose over it.
+    let start_over = |p: [f64; 2]| match nominal_arm.solve(layout.robot_point_on_table(p), z) {
+        kinematics::IkResult::Reachable(s) => nominal::units_for_joints(scene, &s.joints_deg),
+        _ => [0; 4],
+    };
+    let jog_starts = corner_squares_board_mm.map(start_over);
+    let table_marks_mm = [
+        scene.graveyard.white.first_slot_mm,
+        scene.graveyard.black.first_slot_mm,
+    ];
+    let mark_jog_starts = table_marks_mm.map(start_over);
     CalibrationPlan {
         plane_height_mm: scene.arm.plane_height_mm,
         min_units: scene.arm.servos.iter().map(|s| s.min_units).collect(),
@@ -134,6 +139,8 @@ pub fn robot_plan(scene: &Scene) -> CalibrationPlan {
         park_units: start_units(scene),
         approach_units: APPROACH_UNITS,
         jog_starts,
+        table_marks_mm,
+        mark_jog_starts,
     }
 }
 
@@ -180,9 +187,14 @@ impl RobotArm {
         let start = start_units(scene);
         let mut interpreter = Interpreter::new(Dialect::Lpt);
         interpreter.set_targets(&start);
+        let mut layout = robot_layout(scene);
+        if let Some(m) = calibration.robot_from_table {
+            // The mounting as trained over the table's marks, not as drawn.
+            layout.robot_from_table = m;
+        }
         RobotArm {
             commands: CommandLayer::new(calibration, robot_gripper(scene), start),
-            layout: robot_layout(scene),
+            layout,
             graves: Graveyards::default(),
             interpreter,
             last_script: String::new(),

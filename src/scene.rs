@@ -252,6 +252,68 @@ pub struct Arm {
     pub start_units: [f64; 5],
     /// Servos 1..5 in order: base, shoulder, wrist, tilt, gripper.
     pub servos: Vec<Servo>,
+    /// How this arm as built differs from the figures above, which are its
+    /// drawing (hidden truth, like the servos' `true_map`).
+    #[serde(default)]
+    pub as_built: AsBuilt,
+}
+
+/// The arm as built minus its drawing: machining, assembly and mounting
+/// tolerances. The twin builds the arm this way; robot control knows only
+/// the drawing and what calibration measures. All zero: the drawing is exact.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AsBuilt {
+    /// l1, l2, l3, l4 and h, true minus drawn, mm.
+    #[serde(default)]
+    pub lengths_mm: [f64; 5],
+    /// Height of the segments' plane, true minus drawn, mm.
+    #[serde(default)]
+    pub plane_height_mm: f64,
+    /// Where servo 1's axis stands on the table, true minus drawn, mm.
+    #[serde(default)]
+    pub base_mm: [f64; 2],
+    /// The base's heading, true minus drawn, degrees.
+    #[serde(default)]
+    pub base_heading_deg: f64,
+}
+
+/// Largest deviation of a length or height from its drawing that a scene
+/// may give (beyond it the drawing is of another arm), mm.
+pub const MAX_AS_BUILT_MM: f64 = 20.0;
+/// Largest deviation of the base's heading from its drawing, degrees.
+pub const MAX_AS_BUILT_DEG: f64 = 10.0;
+
+impl Arm {
+    /// l1, l2, l3, l4 and h as built, mm.
+    pub fn true_lengths_mm(&self) -> [f64; 5] {
+        let d = self.as_built.lengths_mm;
+        [
+            self.l1_mm + d[0],
+            self.l2_mm + d[1],
+            self.l3_mm + d[2],
+            self.l4_mm + d[3],
+            self.gripper_length_mm + d[4],
+        ]
+    }
+
+    /// Height of the segments' plane above the board as built, mm.
+    pub fn true_plane_height_mm(&self) -> f64 {
+        self.plane_height_mm + self.as_built.plane_height_mm
+    }
+
+    /// Servo 1's axis on the table as built, mm.
+    pub fn true_base_mm(&self) -> [f64; 2] {
+        [
+            self.base_mm[0] + self.as_built.base_mm[0],
+            self.base_mm[1] + self.as_built.base_mm[1],
+        ]
+    }
+
+    /// The base's heading as built, degrees.
+    pub fn true_base_heading_deg(&self) -> f64 {
+        self.base_heading_deg + self.as_built.base_heading_deg
+    }
 }
 
 /// The two-finger gripper with its hemispherical, self-centring cups.
@@ -801,6 +863,28 @@ impl Scene {
         v.positive("arm.segment_width_mm", a.segment_width_mm);
         v.positive("arm.carry_clearance_mm", a.carry_clearance_mm);
         v.positive("arm.gripper.grip_below_top_mm", a.gripper.grip_below_top_mm);
+        let b = &a.as_built;
+        for (i, d) in b.lengths_mm.iter().enumerate() {
+            v.range(
+                &format!("arm.as_built.lengths_mm[{i}]"),
+                *d,
+                -MAX_AS_BUILT_MM,
+                MAX_AS_BUILT_MM,
+            );
+        }
+        for (field, d) in [
+            ("arm.as_built.plane_height_mm", b.plane_height_mm),
+            ("arm.as_built.base_mm[0]", b.base_mm[0]),
+            ("arm.as_built.base_mm[1]", b.base_mm[1]),
+        ] {
+            v.range(field, d, -MAX_AS_BUILT_MM, MAX_AS_BUILT_MM);
+        }
+        v.range(
+            "arm.as_built.base_heading_deg",
+            b.base_heading_deg,
+            -MAX_AS_BUILT_DEG,
+            MAX_AS_BUILT_DEG,
+        );
         for role in Role::ALL {
             let h = self.pieces.shape(role).height_mm;
             if a.gripper.grip_below_top_mm >= 0.8 * h {

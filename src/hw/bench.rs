@@ -10,10 +10,12 @@
 //!
 //! ```toml
 //! lengths_mm = [130.2, 145.6, 29.9, 79.6, 29.7]   # l1, l2, l3, l4, h (ruler)
+//! plane_height_mm = 81.5                           # servo 2's axis above the board (ruler)
 //! protractor = [                                   # any readings not here are asked for
 //!   { servo = 1, units = -1200, approach = "below", deg = -112.3 },
 //! ]
 //! corners_units = [[-310, 420, 900, 300], …]       # a1, h1, h8, a8 (else jog)
+//! marks_units = [[-520, 610, 980, 240], …]         # the table's marks (else jog)
 //! ```
 
 use std::io::{BufRead, Write};
@@ -42,9 +44,13 @@ pub struct Reading {
 #[serde(deny_unknown_fields)]
 pub struct Measurements {
     pub lengths_mm: Option<[f64; 5]>,
+    pub plane_height_mm: Option<f64>,
     #[serde(default)]
     pub protractor: Vec<Reading>,
     pub corners_units: Option<[[i32; 4]; 4]>,
+    /// Servo units over the table's marks (`TABLE_MARKS`: the first slot of
+    /// White's and of Black's graveyard).
+    pub marks_units: Option<[[i32; 4]; 2]>,
 }
 
 impl Measurements {
@@ -64,6 +70,13 @@ impl Measurements {
                         "{p}: lengths_mm[{i}]: {x} is not a length 0..2000 mm"
                     ));
                 }
+            }
+        }
+        if let Some(h) = m.plane_height_mm {
+            if !(h.is_finite() && h > 0.0 && h < 1000.0) {
+                return Err(format!(
+                    "{p}: plane_height_mm: {h} is not a height 0..1000 mm"
+                ));
             }
         }
         for (i, r) in m.protractor.iter().enumerate() {
@@ -92,12 +105,13 @@ impl Measurements {
                 ));
             }
         }
-        if let Some(c) = m.corners_units {
-            for (k, u) in c.iter().enumerate() {
+        for (field, poses) in [
+            ("corners_units", m.corners_units.map(|c| c.to_vec())),
+            ("marks_units", m.marks_units.map(|c| c.to_vec())),
+        ] {
+            for (k, u) in poses.iter().flatten().enumerate() {
                 if u.iter().any(|x| !(-1400..=1400).contains(x)) {
-                    return Err(format!(
-                        "{p}: corners_units[{k}]: {u:?} is outside -1400..1400"
-                    ));
+                    return Err(format!("{p}: {field}[{k}]: {u:?} is outside -1400..1400"));
                 }
             }
         }
@@ -239,6 +253,13 @@ impl CalibrationBench for OperatorBench<'_> {
         std::array::from_fn(|i| self.number(&format!("Ruler: {}, mm?", SEGMENTS[i])))
     }
 
+    fn measure_plane_height(&mut self) -> f64 {
+        if let Some(h) = self.measurements.plane_height_mm {
+            return h;
+        }
+        self.number("Ruler: servo 2's axis (the plane of segments 1-3) above the board's top, mm?")
+    }
+
     fn protractor(&mut self, servo: usize, units: i32, from_below: bool) -> f64 {
         let a = self.plan.approach_units;
         let pre = if from_below { units - a } else { units + a };
@@ -255,13 +276,39 @@ impl CalibrationBench for OperatorBench<'_> {
     }
 
     fn jog_over(&mut self, square: Square, start: [i32; 4]) -> [i32; 4] {
-        if let Some(c) = self.measurements.corners_units {
-            let k = crate::robot::calibration::CORNERS
-                .iter()
-                .position(|s| *s == square)
-                .unwrap_or(0);
-            self.go_from_below(c[k]);
-            return c[k];
+        let k = crate::robot::calibration::CORNERS
+            .iter()
+            .position(|s| *s == square)
+            .unwrap_or(0);
+        let given = self.measurements.corners_units.map(|c| c[k]);
+        self.jog(
+            &format!("the centre of {square}"),
+            "corners_units",
+            given,
+            start,
+        )
+    }
+
+    fn jog_over_mark(&mut self, mark: usize, _table_mm: [f64; 2], start: [i32; 4]) -> [i32; 4] {
+        let name = crate::robot::calibration::TABLE_MARKS[mark.min(1)];
+        let given = self.measurements.marks_units.map(|m| m[mark.min(1)]);
+        self.jog(&format!("the mark of {name}"), "marks_units", given, start)
+    }
+}
+
+impl OperatorBench<'_> {
+    /// Trains one pose: the units from the file (`given`, its `field`) or
+    /// jogged on the terminal over `what`, from `start`.
+    fn jog(
+        &mut self,
+        what: &str,
+        field: &str,
+        given: Option<[i32; 4]>,
+        start: [i32; 4],
+    ) -> [i32; 4] {
+        if let Some(u) = given {
+            self.go_from_below(u);
+            return u;
         }
         self.go_from_below(start);
         let mut at = start;
@@ -270,9 +317,9 @@ impl CalibrationBench for OperatorBench<'_> {
                 return at;
             }
             let Some(line) = self.ask.ask(&format!(
-                "Jog the grasp point over the centre of {square} (servo 1-4 units {at:?}): `SERVO ±UNITS`, or `done`:"
+                "Jog the grasp point over {what} (servo 1-4 units {at:?}): `SERVO ±UNITS`, or `done`:"
             )) else {
-                self.fail(format!("no answer while training {square} (run on a terminal, or give corners_units)"));
+                self.fail(format!("no answer while training {what} (run on a terminal, or give {field})"));
                 return at;
             };
             if line == "done" {

@@ -7,8 +7,11 @@
 //!    maps carry the dead band and the gear backlash of each side, and the
 //!    command layer picks the map of the direction it is moving in.
 //! 3. **The board by training**: the arm is jogged over the four corner
-//!    squares; every square (and the graveyard, in the board's own frame) is
-//!    then mapped by the affine transform that best fits those four.
+//!    squares; every square is then mapped by the affine transform that best
+//!    fits those four. Then over two marks on the table (the first slot of
+//!    each graveyard): the graveyards and the reserve queens stand on the
+//!    table, not on the board, so they are mapped by the rigid transform
+//!    (the arm's mounting, as trained) that best fits those two.
 //!
 //! The measurements come through [`CalibrationBench`], which a real session
 //! (a person with a ruler, a protractor and an eye) implements as well as the
@@ -26,6 +29,9 @@ use super::kinematics::{ArmModel, JointRange};
 pub trait CalibrationBench {
     /// l1, l2, l3, l4 and the gripper length h, mm, as measured.
     fn measure_lengths(&mut self) -> [f64; 5];
+    /// The height of the segments' plane (servo 2's and 3's axes) above the
+    /// board's top, mm, as measured.
+    fn measure_plane_height(&mut self) -> f64;
     /// Sends servo `servo` (0-based) to `units`, approached from below
     /// (`from_below`) or from above, and reads its joint angle, degrees.
     fn protractor(&mut self, servo: usize, units: i32, from_below: bool) -> f64;
@@ -33,7 +39,14 @@ pub trait CalibrationBench {
     /// `square` at grasp height, starting from `start` units; returns the
     /// servo units of that pose (servos 1–4).
     fn jog_over(&mut self, square: Square, start: [i32; 4]) -> [i32; 4];
+    /// The same over mark `mark` of the table (index into
+    /// [`TABLE_MARKS`]), which the table's drawing puts at `table_mm`.
+    fn jog_over_mark(&mut self, mark: usize, table_mm: [f64; 2], start: [i32; 4]) -> [i32; 4];
 }
+
+/// The table's marks trained after the corners, by name: the first slot of
+/// each graveyard.
+pub const TABLE_MARKS: [&str; 2] = ["White's graveyard slot 1", "Black's graveyard slot 1"];
 
 /// units → angle: a + b·u + c·u² + d·u³ with u in units/1400.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -89,6 +102,48 @@ impl ServoMap {
     }
 }
 
+/// The up and the down map of one servo from the readings of both sides:
+/// one cubic shape (the gears' and the pot's), and an offset per side (the
+/// dead band and the backlash shift every position reached from one side by
+/// about the same angle). Fitting the shape to both sides' readings halves
+/// the protractor's noise in it, and the two maps cannot disagree in shape
+/// where nothing physical makes them.
+pub fn fit_sides(up: &[(f64, f64)], down: &[(f64, f64)]) -> Option<(ServoMap, ServoMap)> {
+    if up.len() < 2 || down.len() < 2 || up.len() + down.len() < 6 {
+        return None;
+    }
+    let rows: Vec<(f64, f64, bool)> = up
+        .iter()
+        .map(|p| (p.0, p.1, true))
+        .chain(down.iter().map(|p| (p.0, p.1, false)))
+        .collect();
+    let a = DMatrix::from_fn(rows.len(), 5, |r, c| {
+        let (u, _, is_up) = rows[r];
+        let x = u / 1400.0;
+        match c {
+            0 => f64::from(u8::from(is_up)),
+            1 => f64::from(u8::from(!is_up)),
+            k => x.powi(k as i32 - 1),
+        }
+    });
+    let y = DVector::from_iterator(rows.len(), rows.iter().map(|p| p.1));
+    let sol = a.clone().svd(true, true).solve(&y, 1e-12).ok()?;
+    let res = &a * &sol - &y;
+    let rms = |side: bool| {
+        let (sum, n) = rows
+            .iter()
+            .zip(res.iter())
+            .filter(|(r, _)| r.2 == side)
+            .fold((0.0, 0usize), |(s, n), (_, e)| (s + e * e, n + 1));
+        (sum / n.max(1) as f64).sqrt()
+    };
+    let map = |offset: f64, side: bool| ServoMap {
+        coefficients: [offset, sol[2], sol[3], sol[4]],
+        rms_deg: rms(side),
+    };
+    Some((map(sol[0], true), map(sol[1], false)))
+}
+
 /// Everything robot control knows about its arm and board.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -107,6 +162,14 @@ pub struct RobotCalibration {
     pub corners_mm: [[f64; 2]; 4],
     /// robot ← board affine map (mm, board frame of the drawing), row-major 2×3.
     pub robot_from_board: [f64; 6],
+    /// Trained grasp-point positions over the table's marks ([`TABLE_MARKS`]),
+    /// robot frame, mm; absent in a calibration that did not train them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub marks_mm: Option<[[f64; 2]; 2]>,
+    /// robot ← table rigid map from those marks (the arm's mounting as
+    /// trained), row-major 2×3; absent: the mounting drawing is used.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robot_from_table: Option<[f64; 6]>,
     /// Where the arm parks, units (servos 1–5): out of the camera's view of the board.
     pub park_units: [i32; 5],
     /// Jogging and protractor readings approach by this many units.
@@ -189,6 +252,15 @@ impl RobotCalibration {
         }
         if !self.robot_from_board.iter().all(|v| v.is_finite()) {
             return Err("robot_from_board: must be finite".into());
+        }
+        if let Some(m) = self.robot_from_table {
+            let det = m[0] * m[4] - m[1] * m[3];
+            if !m.iter().all(|v| v.is_finite()) || (det - 1.0).abs() > 0.05 {
+                return Err(
+                    "robot_from_table: must be a finite rotation and translation (the arm's mounting)"
+                        .into(),
+                );
+            }
         }
         if !(self.plane_height_mm.is_finite() && (0.0..=1000.0).contains(&self.plane_height_mm)) {
             return Err(format!(
@@ -335,6 +407,8 @@ impl RobotCalibration {
 /// Inputs of a calibration run that are not measurements.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CalibrationPlan {
+    /// The segments' plane above the board: the drawing's figure in a plan,
+    /// the ruler's in the plan [`assemble`] is given by [`calibrate`].
     pub plane_height_mm: f64,
     pub min_units: Vec<i32>,
     pub max_units: Vec<i32>,
@@ -346,6 +420,10 @@ pub struct CalibrationPlan {
     pub approach_units: i32,
     /// Where to start jogging for each corner (nominal IK), units.
     pub jog_starts: [[i32; 4]; 4],
+    /// The table's drawing: where [`TABLE_MARKS`] are, table frame, mm.
+    pub table_marks_mm: [[f64; 2]; 2],
+    /// Where to start jogging for each mark (nominal IK), units.
+    pub mark_jog_starts: [[i32; 4]; 2],
 }
 
 /// Corner squares in training order.
@@ -360,14 +438,25 @@ pub fn calibrate(
     plan: &CalibrationPlan,
 ) -> Result<RobotCalibration, RobotCalibrationError> {
     let lengths = bench.measure_lengths();
+    let plane_height_mm = bench.measure_plane_height();
     let (maps, maps_down) = measure_maps(bench, plan)?;
     let corner_units: [[i32; 4]; 4] =
         std::array::from_fn(|k| bench.jog_over(CORNERS[k], plan.jog_starts[k]));
-    assemble(lengths, maps, maps_down, &corner_units, plan)
+    let mark_units: [[i32; 4]; 2] = std::array::from_fn(|k| {
+        bench.jog_over_mark(k, plan.table_marks_mm[k], plan.mark_jog_starts[k])
+    });
+    let measured = CalibrationPlan {
+        plane_height_mm,
+        ..plan.clone()
+    };
+    let mut cal = assemble(lengths, maps, maps_down, &corner_units, &measured)?;
+    cal.train_table(&mark_units, &plan.table_marks_mm)?;
+    Ok(cal)
 }
 
 /// Part 2: every servo read by the protractor at the plan's positions, from
-/// below and from above, and fitted. Returns the up and the down maps.
+/// below and from above, and fitted by [`fit_sides`]. Returns the up and the
+/// down maps.
 ///
 /// # Errors
 /// A servo whose readings do not fit.
@@ -378,14 +467,18 @@ pub fn measure_maps(
     let mut maps = Vec::with_capacity(5);
     let mut maps_down = Vec::with_capacity(5);
     for servo in 0..5 {
-        for (from_below, out) in [(true, &mut maps), (false, &mut maps_down)] {
-            let pts: Vec<(f64, f64)> = plan
-                .protractor_units
+        let mut read = |from_below: bool| -> Vec<(f64, f64)> {
+            plan.protractor_units
                 .iter()
                 .map(|u| (*u as f64, bench.protractor(servo, *u, from_below)))
-                .collect();
-            out.push(ServoMap::fit(&pts).ok_or(RobotCalibrationError::Fit { servo: servo + 1 })?);
-        }
+                .collect()
+        };
+        let up = read(true);
+        let down = read(false);
+        let (m_up, m_down) =
+            fit_sides(&up, &down).ok_or(RobotCalibrationError::Fit { servo: servo + 1 })?;
+        maps.push(m_up);
+        maps_down.push(m_down);
     }
     Ok((maps, maps_down))
 }
@@ -411,23 +504,79 @@ pub fn assemble(
         max_units: plan.max_units.clone(),
         corners_mm: [[0.0; 2]; 4],
         robot_from_board: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+        marks_mm: None,
+        robot_from_table: None,
         park_units: plan.park_units,
         approach_units: plan.approach_units,
     };
-    let arm = cal.arm_model();
     for (k, (sq, u)) in CORNERS.iter().zip(corner_units).enumerate() {
-        let joints = [0, 1, 2].map(|i| cal.maps[i].angle_deg(u[i] as f64));
-        let alpha = cal.maps[3].angle_deg(u[3] as f64);
-        let p = arm.forward([joints[0], joints[1], joints[2], alpha]);
-        if !p.iter().all(|v| v.is_finite()) {
-            return Err(RobotCalibrationError::Corner {
-                square: sq.to_string(),
-            });
-        }
-        cal.corners_mm[k] = [p[0], p[1]];
+        cal.corners_mm[k] = cal.trained_point(u).ok_or(RobotCalibrationError::Corner {
+            square: sq.to_string(),
+        })?;
     }
     cal.robot_from_board = fit_affine(&plan.corner_squares_board_mm, &cal.corners_mm);
     Ok(cal)
+}
+
+impl RobotCalibration {
+    /// Where the grasp point stands, robot frame, mm, for trained servo units
+    /// (servos 1–4, reached from below: the up maps).
+    fn trained_point(&self, units: &[i32; 4]) -> Option<[f64; 2]> {
+        let joints: [f64; 4] = std::array::from_fn(|i| self.maps[i].angle_deg(units[i] as f64));
+        let p = self.arm_model().forward(joints);
+        p.iter().all(|v| v.is_finite()).then_some([p[0], p[1]])
+    }
+
+    /// Trains the table's frame: the servo units of the arm jogged over the
+    /// [`TABLE_MARKS`], which the table's drawing puts at `table_marks_mm`.
+    ///
+    /// # Errors
+    /// A mark the fitted model cannot reach.
+    pub fn train_table(
+        &mut self,
+        mark_units: &[[i32; 4]; 2],
+        table_marks_mm: &[[f64; 2]; 2],
+    ) -> Result<(), RobotCalibrationError> {
+        let mut marks = [[0.0; 2]; 2];
+        for (k, u) in mark_units.iter().enumerate() {
+            marks[k] = self
+                .trained_point(u)
+                .ok_or_else(|| RobotCalibrationError::Corner {
+                    square: TABLE_MARKS[k].to_string(),
+                })?;
+        }
+        self.marks_mm = Some(marks);
+        self.robot_from_table = Some(fit_rigid(table_marks_mm, &marks));
+        Ok(())
+    }
+}
+
+/// Least-squares rotation and translation from `src` to `dst` (row-major
+/// 2×3): the best rigid map (no scale, no shear: a mounting).
+pub fn fit_rigid(src: &[[f64; 2]], dst: &[[f64; 2]]) -> [f64; 6] {
+    let n = src.len().min(dst.len()).max(1) as f64;
+    let mean = |p: &[[f64; 2]]| {
+        let s = p.iter().fold([0.0, 0.0], |a, q| [a[0] + q[0], a[1] + q[1]]);
+        [s[0] / n, s[1] / n]
+    };
+    let (ms, md) = (mean(src), mean(dst));
+    let (mut dot, mut cross) = (0.0, 0.0);
+    for (s, d) in src.iter().zip(dst) {
+        let (sx, sy) = (s[0] - ms[0], s[1] - ms[1]);
+        let (dx, dy) = (d[0] - md[0], d[1] - md[1]);
+        dot += sx * dx + sy * dy;
+        cross += sx * dy - sy * dx;
+    }
+    let th = cross.atan2(dot);
+    let (sn, c) = th.sin_cos();
+    [
+        c,
+        -sn,
+        md[0] - (c * ms[0] - sn * ms[1]),
+        sn,
+        c,
+        md[1] - (sn * ms[0] + c * ms[1]),
+    ]
 }
 
 /// Least-squares affine map from `src` to `dst` (row-major 2×3).
@@ -476,6 +625,8 @@ mod tests {
             max_units: vec![1400; 5],
             corners_mm: [[0.0; 2]; 4],
             robot_from_board: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+            marks_mm: None,
+            robot_from_table: None,
             park_units: [0; 5],
             approach_units: 40,
         }
@@ -506,6 +657,34 @@ mod tests {
         let m = ServoMap::fit(&pts).unwrap();
         assert!(m.rms_deg < 1e-9);
         assert_eq!(m.units_for(truth(777.0)), Some(777));
+    }
+
+    #[test]
+    fn rigid_fit_recovers_a_mounting_from_two_marks() {
+        let (sn, c) = 0.4f64.to_radians().sin_cos();
+        let mount = |p: [f64; 2]| [c * p[0] - sn * p[1] + 101.2, sn * p[0] + c * p[1] - 40.8];
+        let src = [[-37.0, 230.0], [277.0, 230.0]];
+        let m = fit_rigid(&src, &src.map(mount));
+        let q = [120.0, 262.0];
+        let want = mount(q);
+        let got = [
+            m[0] * q[0] + m[1] * q[1] + m[2],
+            m[3] * q[0] + m[4] * q[1] + m[5],
+        ];
+        assert!((got[0] - want[0]).abs() < 1e-9 && (got[1] - want[1]).abs() < 1e-9);
+    }
+
+    #[test]
+    fn both_sides_share_one_shape_and_differ_by_an_offset() {
+        let shape = |u: f64| 0.059 * u + 1.2 * (u / 1400.0).powi(3);
+        let us: Vec<f64> = (-4..=4).map(|k| k as f64 * 300.0).collect();
+        let up: Vec<(f64, f64)> = us.iter().map(|u| (*u, -44.0 + shape(*u))).collect();
+        let down: Vec<(f64, f64)> = us.iter().map(|u| (*u, -43.5 + shape(*u))).collect();
+        let (mu, md) = fit_sides(&up, &down).unwrap();
+        assert!((mu.angle_deg(700.0) - (-44.0 + shape(700.0))).abs() < 1e-9);
+        assert!((md.angle_deg(700.0) - (-43.5 + shape(700.0))).abs() < 1e-9);
+        assert!(mu.rms_deg < 1e-9 && md.rms_deg < 1e-9);
+        assert!(fit_sides(&up[..1], &down).is_none());
     }
 
     #[test]

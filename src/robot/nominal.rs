@@ -54,6 +54,12 @@ pub fn units_for_joints(scene: &Scene, joints_deg: &[f64; 4]) -> [i32; 4] {
     u
 }
 
+/// Nominal joint angles for units (the inverse of [`units_for_joints`]).
+pub fn joints_for_units(scene: &Scene, units: &[i32; 4]) -> [f64; 4] {
+    let bends = design_bends_deg(scene);
+    std::array::from_fn(|i| bends[i] + units[i] as f64 * NOMINAL_DEG_PER_UNIT)
+}
+
 /// A square's centre in the board frame from the board's drawing (nominal), mm.
 pub fn square_center_board(scene: &Scene, sq: Square) -> [f64; 2] {
     scene.square_center_in_board(u8::from(sq.file()), u8::from(sq.rank()))

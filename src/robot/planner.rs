@@ -72,14 +72,32 @@ impl Layout {
         let p = self.board_point(place);
         match place {
             Place::Square(_) => board_map(p),
-            Place::Graveyard { .. } | Place::Reserve(_) => {
-                let m = self.robot_from_table;
-                [
-                    m[0] * p[0] + m[1] * p[1] + m[2],
-                    m[3] * p[0] + m[4] * p[1] + m[5],
-                ]
-            }
+            Place::Graveyard { .. } | Place::Reserve(_) => self.robot_point_on_table(p),
         }
+    }
+
+    /// A point on the table (mm, the table's frame) in the robot frame,
+    /// through the drawing of the arm's mounting.
+    pub fn robot_point_on_table(&self, table_mm: [f64; 2]) -> [f64; 2] {
+        let m = self.robot_from_table;
+        let p = table_mm;
+        [
+            m[0] * p[0] + m[1] * p[1] + m[2],
+            m[3] * p[0] + m[4] * p[1] + m[5],
+        ]
+    }
+
+    /// The inverse of [`Layout::robot_point_on_table`]: a robot-frame point on the table,
+    /// mm (the table's frame; the origin of a degenerate map for a
+    /// degenerate drawing).
+    pub fn table_point(&self, robot_mm: [f64; 2]) -> [f64; 2] {
+        let m = self.robot_from_table;
+        let det = m[0] * m[4] - m[1] * m[3];
+        if det.abs() < 1e-12 || !det.is_finite() {
+            return [0.0, 0.0];
+        }
+        let (x, y) = (robot_mm[0] - m[2], robot_mm[1] - m[5]);
+        [(m[4] * x - m[1] * y) / det, (-m[3] * x + m[0] * y) / det]
     }
 
     /// A place's centre in the board frame of the drawing, mm (a

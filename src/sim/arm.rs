@@ -46,12 +46,13 @@ pub struct ArmGeometry {
 impl ArmGeometry {
     pub fn from_scene(s: &Scene) -> ArmGeometry {
         let a = &s.arm;
+        let l = a.true_lengths_mm();
         ArmGeometry {
-            base_mm: a.base_mm,
-            heading_rad: a.base_heading_deg.to_radians(),
-            plane_mm: a.plane_height_mm,
-            l: [a.l1_mm, a.l2_mm, a.l3_mm, a.l4_mm],
-            h_mm: a.gripper_length_mm,
+            base_mm: a.true_base_mm(),
+            heading_rad: a.true_base_heading_deg().to_radians(),
+            plane_mm: a.true_plane_height_mm(),
+            l: [l[0], l[1], l[2], l[3]],
+            h_mm: l[4],
             width_mm: a.segment_width_mm,
             gripper: a.gripper.clone(),
         }

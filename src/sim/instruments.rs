@@ -3,24 +3,33 @@
 //! why they live in `sim`; robot calibration receives only their readings
 //! through [`CalibrationBench`].
 //!
-//! - Ruler: lengths ± N(0, 0.3 mm).
-//! - Protractor: joint angle ± N(0, 0.05°), read after the servo was driven
-//!   there from below through the controller (Robix text) and had settled.
+//! The arm they measure is the one *as built* (`arm.as_built` in the scene),
+//! not its drawing, and they are no better than a person's:
+//!
+//! - Ruler: a steel rule read to its half-millimetre marks: every length
+//!   (l1–l4, h, and the height of the segments' plane above the board) is
+//!   off by an error uniform in ±0.5 mm.
+//! - Protractor: joint angle ± N(0, 0.5°), read after the servo was driven
+//!   there through the controller (Robix text) from the side asked for and
+//!   had settled.
 //! - Operator: jogs the arm until the grasp point is over the square's centre
 //!   as they see it: an eye error uniform in a 1 mm-radius disc per corner.
+//!   They steer by the drawing (drawn lengths, the datasheet's °/unit, the
+//!   drawn mounting), so each nudge misses a little and they nudge again.
 
 use rand::Rng;
 use shakmaty::Square;
 
 use super::driver::SimDriver;
-use super::{frames, reach, World};
+use super::{frames, World};
 use crate::robot::calibration::CalibrationBench;
 use crate::robot::driver::ServoDriver;
+use crate::robot::nominal;
 
-/// Standard deviation of the ruler, mm.
-pub const RULER_SIGMA_MM: f64 = 0.3;
+/// Largest error of a ruler reading, mm (uniform within ±).
+pub const RULER_ERROR_MM: f64 = 0.5;
 /// Standard deviation of the protractor, degrees.
-pub const PROTRACTOR_SIGMA_DEG: f64 = 0.05;
+pub const PROTRACTOR_SIGMA_DEG: f64 = 0.5;
 /// Radius of the operator's eye error, mm.
 pub const EYE_ERROR_MM: f64 = 1.0;
 /// How far under a target every final approach starts, units.
@@ -40,6 +49,14 @@ fn gauss(rng: &mut rand_pcg::Pcg64) -> f64 {
 }
 
 impl SimBench<'_> {
+    fn ruler(&mut self, truth_mm: f64) -> f64 {
+        truth_mm
+            + self
+                .world
+                .rng
+                .random_range(-RULER_ERROR_MM..=RULER_ERROR_MM)
+    }
+
     fn send(&mut self, text: &str) {
         let mut d = SimDriver::new(self.world);
         // The session's own commands are well-formed; a refusal would be a bug in it.
@@ -64,10 +81,13 @@ impl SimBench<'_> {
 
 impl CalibrationBench for SimBench<'_> {
     fn measure_lengths(&mut self) -> [f64; 5] {
-        let a = self.world.scene.arm.clone();
-        let rng = &mut self.world.rng;
-        [a.l1_mm, a.l2_mm, a.l3_mm, a.l4_mm, a.gripper_length_mm]
-            .map(|l| l + gauss(rng) * RULER_SIGMA_MM)
+        let truth = self.world.scene.arm.true_lengths_mm();
+        truth.map(|l| self.ruler(l))
+    }
+
+    fn measure_plane_height(&mut self) -> f64 {
+        let truth = self.world.scene.arm.true_plane_height_mm();
+        self.ruler(truth)
     }
 
     fn protractor(&mut self, servo: usize, units: i32, from_below: bool) -> f64 {
@@ -83,9 +103,26 @@ impl CalibrationBench for SimBench<'_> {
     }
 
     fn jog_over(&mut self, square: Square, start: [i32; 4]) -> [i32; 4] {
+        let target = frames::square_center_mm(
+            &self.world.scene,
+            u8::from(square.file()),
+            u8::from(square.rank()),
+        );
+        self.jog_to(target, start)
+    }
+
+    fn jog_over_mark(&mut self, _mark: usize, table_mm: [f64; 2], start: [i32; 4]) -> [i32; 4] {
+        // The marks are where the table's drawing puts them: the table is the
+        // frame everything else is drawn in.
+        self.jog_to(table_mm, start)
+    }
+}
+
+impl SimBench<'_> {
+    /// The operator's jogging until they see the grasp point over `target`
+    /// (table frame, mm, the truth), from `start` units.
+    fn jog_to(&mut self, target: [f64; 2], start: [i32; 4]) -> [i32; 4] {
         let scene = self.world.scene.clone();
-        let target =
-            frames::square_center_mm(&scene, u8::from(square.file()), u8::from(square.rank()));
         let (r, a) = {
             let rng = &mut self.world.rng;
             (
@@ -94,7 +131,8 @@ impl CalibrationBench for SimBench<'_> {
             )
         };
         let seen = [target[0] + r * a.cos(), target[1] + r * a.sin()];
-        let arm = reach::true_arm_model(&scene);
+        let drawing = nominal::arm_model(&scene);
+        let layout = crate::rig::robot_layout(&scene);
         let mut units = start;
         self.go(units);
         for _ in 0..30 {
@@ -104,25 +142,20 @@ impl CalibrationBench for SimBench<'_> {
                 break;
             }
             // The operator's skill: which servo to nudge and how much, from the
-            // arm's true geometry (a person learns it by watching).
-            let joints =
-                [0, 1, 2, 3].map(|i| scene.arm.servos[i].true_map.angle_deg(units[i] as f64));
-            let board_of = |q: [f64; 3]| {
-                let h = scene.arm.base_heading_deg.to_radians();
-                let (x, y) = (q[0], q[1]);
-                [
-                    scene.arm.base_mm[0] + x * h.cos() - y * h.sin(),
-                    scene.arm.base_mm[1] + x * h.sin() + y * h.cos(),
-                ]
+            // arm's drawing and the datasheet's °/unit (the truth they only see).
+            let board_of = |u: [i32; 4]| {
+                let joints = nominal::joints_for_units(&scene, &u);
+                let r = drawing.forward(joints);
+                layout.table_point([r[0], r[1]])
             };
-            let base = board_of(arm.forward(joints));
+            let base = board_of(units);
             let mut jac = nalgebra::Matrix2x3::zeros();
             for j in 0..3 {
-                let mut jj = joints;
-                jj[j] += 0.01;
-                let p = board_of(arm.forward(jj));
-                jac[(0, j)] = (p[0] - base[0]) / 0.01;
-                jac[(1, j)] = (p[1] - base[1]) / 0.01;
+                let mut uu = units;
+                uu[j] += 10;
+                let p = board_of(uu);
+                jac[(0, j)] = (p[0] - base[0]) / 10.0;
+                jac[(1, j)] = (p[1] - base[1]) / 10.0;
             }
             let pinv = match jac.pseudo_inverse(1e-9) {
                 Ok(p) => p,
@@ -130,8 +163,7 @@ impl CalibrationBench for SimBench<'_> {
             };
             let d = pinv * nalgebra::Vector2::new(err[0], err[1]);
             for j in 0..3 {
-                let per_unit = scene.arm.servos[j].true_map.scale_deg_per_unit;
-                units[j] += (d[j] / per_unit).round() as i32;
+                units[j] += d[j].round() as i32;
             }
             self.go(units);
         }

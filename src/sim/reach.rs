@@ -36,14 +36,23 @@ pub fn true_arm_model(scene: &Scene) -> ArmModel {
             mid_deg: s.true_map.angle_deg(0.0),
         }
     };
-    // The scene's lengths are the true ones; the drawing agrees with them.
-    crate::robot::nominal::with_drawing_lengths(a, [range(0), range(1), range(2), range(3)])
+    let l = a.true_lengths_mm();
+    ArmModel {
+        l1_mm: l[0],
+        l2_mm: l[1],
+        l3_mm: l[2],
+        l4_mm: l[3],
+        gripper_length_mm: l[4],
+        plane_height_mm: a.true_plane_height_mm(),
+        joints: [range(0), range(1), range(2), range(3)],
+        gamma_step_deg: 5.0,
+    }
 }
 
 /// A board-frame point (mm) in the robot frame of the scene's true base pose.
 pub fn robot_from_board(scene: &Scene, p: [f64; 2]) -> [f64; 2] {
-    let b = scene.arm.base_mm;
-    let h = scene.arm.base_heading_deg.to_radians();
+    let b = scene.arm.true_base_mm();
+    let h = scene.arm.true_base_heading_deg().to_radians();
     let (dx, dy) = (p[0] - b[0], p[1] - b[1]);
     [dx * h.cos() + dy * h.sin(), -dx * h.sin() + dy * h.cos()]
 }

@@ -188,8 +188,10 @@ fn real_ports_and_cameras_fail_naming_what_is_missing() {
 struct Notebook<'a> {
     inner: marineblue::sim::instruments::SimBench<'a>,
     lengths: Option<[f64; 5]>,
+    plane_height: Option<f64>,
     readings: Vec<(usize, i32, bool, f64)>,
     corners: Vec<[i32; 4]>,
+    marks: Vec<[i32; 4]>,
 }
 
 impl marineblue::robot::calibration::CalibrationBench for Notebook<'_> {
@@ -197,6 +199,11 @@ impl marineblue::robot::calibration::CalibrationBench for Notebook<'_> {
         let l = self.inner.measure_lengths();
         self.lengths = Some(l);
         l
+    }
+    fn measure_plane_height(&mut self) -> f64 {
+        let h = self.inner.measure_plane_height();
+        self.plane_height = Some(h);
+        h
     }
     fn protractor(&mut self, servo: usize, units: i32, from_below: bool) -> f64 {
         let d = self.inner.protractor(servo, units, from_below);
@@ -206,6 +213,11 @@ impl marineblue::robot::calibration::CalibrationBench for Notebook<'_> {
     fn jog_over(&mut self, square: shakmaty::Square, start: [i32; 4]) -> [i32; 4] {
         let u = self.inner.jog_over(square, start);
         self.corners.push(u);
+        u
+    }
+    fn jog_over_mark(&mut self, mark: usize, table_mm: [f64; 2], start: [i32; 4]) -> [i32; 4] {
+        let u = self.inner.jog_over_mark(mark, table_mm, start);
+        self.marks.push(u);
         u
     }
 }
@@ -226,8 +238,10 @@ fn robot_calibration_at_a_real_arm_from_measured_figures() {
             commands: 0,
         },
         lengths: None,
+        plane_height: None,
         readings: Vec::new(),
         corners: Vec::new(),
+        marks: Vec::new(),
     };
     let want = cal::calibrate(&mut book, &plan).expect("the twin's calibration");
     let dir = std::env::temp_dir().join(format!("marineblue-it-{}-hwcal", std::process::id()));
@@ -244,11 +258,13 @@ fn robot_calibration_at_a_real_arm_from_measured_figures() {
         })
         .collect();
     let l = book.lengths.unwrap();
+    let h = book.plane_height.unwrap();
     let corners: Vec<String> = book.corners.iter().map(|c| format!("{c:?}")).collect();
+    let marks: Vec<String> = book.marks.iter().map(|c| format!("{c:?}")).collect();
     let file = |name: &str, with_corners: bool, skip_first: bool| {
         let p = dir.join(name);
         let mut text = format!(
-            "lengths_mm = [{:?}, {:?}, {:?}, {:?}, {:?}]\nprotractor = [\n{}\n]\n",
+            "lengths_mm = [{:?}, {:?}, {:?}, {:?}, {:?}]\nplane_height_mm = {h:?}\nprotractor = [\n{}\n]\n",
             l[0],
             l[1],
             l[2],
@@ -258,6 +274,7 @@ fn robot_calibration_at_a_real_arm_from_measured_figures() {
         );
         if with_corners {
             text.push_str(&format!("corners_units = [{}]\n", corners.join(", ")));
+            text.push_str(&format!("marks_units = [{}]\n", marks.join(", ")));
         }
         std::fs::write(&p, text).unwrap();
         p
@@ -302,11 +319,12 @@ fn robot_calibration_at_a_real_arm_from_measured_figures() {
     // Corners by jogging on the terminal: accept the drawing's start poses.
     let r = run(
         &file("jog.toml", false, false),
-        "done\ndone\ndone\n2 +5\n2 -5\ndone\n",
+        "done\ndone\ndone\n2 +5\n2 -5\ndone\ndone\ndone\n",
     );
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(
-        err.contains("Jog the grasp point over the centre of a1"),
+        err.contains("Jog the grasp point over the centre of a1")
+            && err.contains("Jog the grasp point over the mark of Black's graveyard slot 1"),
         "{err}"
     );
     if r.status.success() {

@@ -9,30 +9,97 @@ use shakmaty::{fen::Fen, uci::UciMove, CastlingMode, Chess, Color, Position};
 
 use crate::support::*;
 
+/// Calibration measures the arm as built, with a person's instruments, not
+/// its drawing: the ruler finds the true lengths and plane height to its
+/// ±0.5 mm; the maps fit the protractor's σ 0.5° readings and straddle the
+/// true maps by the backlash and dead band; the mounting trained over the
+/// table's marks puts the reserve queens within 2 mm of the truth, where the
+/// mounting drawing is further off.
 #[test]
-fn calibration_recovers_the_hidden_maps_and_the_board() {
+fn calibration_recovers_the_arm_as_built_and_the_board() {
+    use marineblue::sim::instruments::{PROTRACTOR_SIGMA_DEG, RULER_ERROR_MM};
     let scene = default_scene();
+    let a = &scene.arm;
     let cal = rig::calibrate_robot(&scene, 1).unwrap();
+    let drawn = [a.l1_mm, a.l2_mm, a.l3_mm, a.l4_mm, a.gripper_length_mm];
+    for (i, (got, truth)) in cal.lengths_mm.iter().zip(a.true_lengths_mm()).enumerate() {
+        assert!(
+            (got - truth).abs() <= RULER_ERROR_MM,
+            "length {i}: {got} vs {truth}"
+        );
+    }
+    assert!(
+        cal.lengths_mm
+            .iter()
+            .zip(drawn)
+            .any(|(g, d)| (g - d).abs() > 1.0),
+        "the default arm is not built to its drawing: {:?} vs {drawn:?}",
+        cal.lengths_mm
+    );
+    assert!((cal.plane_height_mm - a.true_plane_height_mm()).abs() <= RULER_ERROR_MM);
     for (i, m) in cal.maps.iter().enumerate() {
-        assert!(m.rms_deg < 0.1, "servo {}: fit rms {}", i + 1, m.rms_deg);
-        // Up and down maps straddle the true map by about the backlash and dead band.
-        let s = &scene.arm.servos[i];
+        let sigma = PROTRACTOR_SIGMA_DEG;
+        assert!(
+            m.rms_deg < 2.0 * sigma,
+            "servo {}: fit rms {}",
+            i + 1,
+            m.rms_deg
+        );
+        // Up and down maps straddle the true map by about the backlash and
+        // dead band, give or take the fit's share of the protractor's noise.
+        let s = &a.servos[i];
         for u in [-900.0, 0.0, 900.0] {
             let truth = s.true_map.angle_deg(u);
             let (up, down) = (m.angle_deg(u), cal.maps_down[i].angle_deg(u));
             let band = s.backlash_deg + s.deadband_units * s.true_map.scale_deg_per_unit.abs();
             assert!(
-                (up - truth).abs() < band && (down - truth).abs() < band,
+                (up - truth).abs() < band + 1.5 * sigma
+                    && (down - truth).abs() < band + 1.5 * sigma,
                 "servo {} at {u}: {up} {down} vs {truth}",
                 i + 1
             );
         }
     }
-    // The corners of a nominal board seen from the robot: a1 is far right.
-    let a1 = cal.corners_mm[0];
+    // The corners as trained, against where the true mounting sees them
+    // (the operator's eye is within 1 mm; the maps add their own error).
+    for (k, sq) in marineblue::robot::calibration::CORNERS.iter().enumerate() {
+        let c = marineblue::sim::frames::square_center_mm(
+            &scene,
+            u8::from(sq.file()),
+            u8::from(sq.rank()),
+        );
+        let truth = marineblue::sim::reach::robot_from_board(&scene, c);
+        let got = cal.corners_mm[k];
+        let off = (got[0] - truth[0]).hypot(got[1] - truth[1]);
+        assert!(off < 2.5, "{sq}: trained {got:?}, truly {truth:?}");
+    }
+    // The table's marks: where the true mounting puts them, against the
+    // trained mounting and the drawn one.
+    let trained = cal.robot_from_table.expect("the table's marks are trained");
+    let drawing = rig::robot_layout(&scene).robot_from_table;
+    let apply = |m: [f64; 6], p: [f64; 2]| {
+        [
+            m[0] * p[0] + m[1] * p[1] + m[2],
+            m[3] * p[0] + m[4] * p[1] + m[5],
+        ]
+    };
+    let mut drawn_off = 0.0f64;
+    for p in [
+        scene.graveyard.white_reserve_queen_mm,
+        scene.graveyard.black_reserve_queen_mm,
+    ] {
+        let truth = marineblue::sim::reach::robot_from_board(&scene, p);
+        let off = |q: [f64; 2]| (q[0] - truth[0]).hypot(q[1] - truth[1]);
+        let (t, d) = (off(apply(trained, p)), off(apply(drawing, p)));
+        assert!(
+            t < 2.0,
+            "reserve at {p:?}: trained {t:.2} mm off, drawn {d:.2} mm off"
+        );
+        drawn_off = drawn_off.max(d);
+    }
     assert!(
-        (a1[0] - 325.0).abs() < 3.0 && (a1[1] + 105.0).abs() < 3.0,
-        "{a1:?}"
+        drawn_off > 1.5,
+        "the mounting drawing is off by {drawn_off:.2} mm"
     );
 }
 
