@@ -700,6 +700,15 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 cal.a1_corner,
                 cal.occupied_threshold
             );
+            match &cal.parallax {
+                Some(p) => println!(
+                    "pieces are located within their squares (parallax fitted to the start position's pieces, rms {:.2} mm)",
+                    p.rms_mm
+                ),
+                None => println!(
+                    "pieces are not located within their squares (the start position's pieces fit no parallax model): grasps aim at the squares' centres"
+                ),
+            }
             Ok(ExitCode::SUCCESS)
         }
         Command::Calibrate {
@@ -1222,6 +1231,12 @@ fn vision_command(
     let mut board_field = reading.occupancy.field();
     let mut mv_json = serde_json::Value::Null;
     let mut verdict = String::from("occupancy read");
+    // The position the frame shows, where it is known: after the move read,
+    // the previous one when nothing changed, the start when it reads as such.
+    let mut shown: Option<shakmaty::Board> = (previous.is_none()
+        && reading.occupancy
+            == marineblue::vision::board::Occupancy::from_board(&shakmaty::Board::default()))
+    .then(shakmaty::Board::default);
     if let Some(fen) = previous {
         let pos: shakmaty::Chess = fen
             .parse::<shakmaty::fen::Fen>()
@@ -1236,11 +1251,13 @@ fn vision_command(
                     let uci = m.to_uci(shakmaty::CastlingMode::Standard).to_string();
                     let after = pos.clone().play(m).map_err(|e| anyhow::anyhow!("{e}"))?;
                     board_field = after.board().to_string();
+                    shown = Some(after.board().clone());
                     verdict = format!("move {uci}");
                     mv_json = serde_json::Value::String(uci);
                 }
                 position::Inference::NoChange => {
                     board_field = pos.board().to_string();
+                    shown = Some(pos.board().clone());
                     verdict = "no change".into();
                 }
                 position::Inference::Ambiguous(ms) => {
@@ -1254,7 +1271,29 @@ fn vision_command(
             }
         }
     }
+    // Where each piece stands within its square (the calibration's parallax
+    // model and the roles of the position shown).
+    let spots = match (&shown, reading.occluded) {
+        (Some(board), false) => Some(
+            vision
+                .locate_pieces(&frame, board)
+                .with_context(|| frame_path.display().to_string())?,
+        ),
+        _ => None,
+    };
     if json {
+        let pieces = spots.as_ref().map(|spots| {
+            spots
+                .iter()
+                .map(|s| {
+                    serde_json::json!({
+                        "square": s.square.to_string(),
+                        "offset_mm": s.offset_mm,
+                        "pixels": s.pixels,
+                    })
+                })
+                .collect::<Vec<_>>()
+        });
         let out = serde_json::json!({
             "board": board_field,
             "occupancy": reading.occupancy.rows(),
@@ -1262,6 +1301,7 @@ fn vision_command(
             "occluded": reading.occluded,
             "verdict": verdict,
             "corners": reading.corners.iter().map(|c| [c.x, c.y]).collect::<Vec<_>>(),
+            "pieces": pieces,
         });
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
@@ -1269,6 +1309,22 @@ fn vision_command(
             println!("{row}");
         }
         println!("{verdict}");
+        if let Some(spots) = &spots {
+            let far = spots.iter().max_by(|a, b| {
+                a.offset_mm[0]
+                    .hypot(a.offset_mm[1])
+                    .total_cmp(&b.offset_mm[0].hypot(b.offset_mm[1]))
+            });
+            if let Some(far) = far {
+                println!(
+                    "pieces located: {} (furthest from its centre: {} at {:+.1}, {:+.1} mm)",
+                    spots.len(),
+                    far.square,
+                    far.offset_mm[0],
+                    far.offset_mm[1]
+                );
+            }
+        }
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -32,8 +32,19 @@ pub fn frame_of(scene: &Scene, board: &Board, seed: u64) -> Result<RgbImage, Rig
 
 /// The vision calibration settings a person takes from the board with a ruler.
 pub fn vision_settings(scene: &Scene) -> CalibrationSettings {
+    use shakmaty::Role;
+    let heights = [
+        Role::Pawn,
+        Role::Knight,
+        Role::Bishop,
+        Role::Rook,
+        Role::Queen,
+        Role::King,
+    ]
+    .map(|r| scene.pieces.shape(r).height_mm);
     CalibrationSettings {
         frame_ratio: scene.board.frame_width_mm / scene.board.square_mm,
+        pieces: Some((heights, scene.board.square_mm)),
         ..CalibrationSettings::default()
     }
 }
@@ -180,7 +191,16 @@ pub struct RobotArm {
     pub interpreter: Interpreter,
     /// Script of the last move (for `--driver print` style records).
     pub last_script: String,
+    /// Where the camera saw pieces stand before the next script: each
+    /// piece's offset from its square's centre (board frame, mm). The next
+    /// script's grasps aim there; then it is forgotten (the pieces move).
+    pub seen_offsets_mm: std::collections::HashMap<shakmaty::Square, [f64; 2]>,
 }
+
+/// The largest offset from its square's centre a grasp aims at, mm: a
+/// piece seen further off stands on a line or lies fallen, and an aim there
+/// would reach into the neighbour's square.
+pub const MAX_AIM_OFFSET_MM: f64 = 10.0;
 
 impl RobotArm {
     pub fn new(scene: &Scene, calibration: RobotCalibration) -> RobotArm {
@@ -198,7 +218,20 @@ impl RobotArm {
             graves: Graveyards::default(),
             interpreter,
             last_script: String::new(),
+            seen_offsets_mm: Default::default(),
         }
+    }
+
+    /// Where the camera saw pieces (offsets from their squares' centres,
+    /// board frame, mm) for the next script's grasps; implausible offsets
+    /// (beyond [`MAX_AIM_OFFSET_MM`], not finite) are left out.
+    pub fn aim_at_seen(&mut self, offsets: impl IntoIterator<Item = (shakmaty::Square, [f64; 2])>) {
+        self.seen_offsets_mm = offsets
+            .into_iter()
+            .filter(|(_, d)| {
+                d.iter().all(|v| v.is_finite()) && d[0].hypot(d[1]) <= MAX_AIM_OFFSET_MM
+            })
+            .collect();
     }
 
     /// The script that plays `mv` on `board` (updates the graveyard bookkeeping).
@@ -225,7 +258,10 @@ impl RobotArm {
         transfers: &[planner::Transfer],
     ) -> Result<String, ArmError> {
         let cal = self.commands.calibration.clone();
-        let steps = planner::steps(transfers, &self.layout, &|p| cal.robot_point(p));
+        let seen = std::mem::take(&mut self.seen_offsets_mm);
+        let steps = planner::steps(transfers, &self.layout, &|p| cal.robot_point(p), &|sq| {
+            seen.get(&sq).copied()
+        });
         let mut script = self.commands.preamble();
         script.push_str(&self.commands.script(&steps)?);
         Ok(script)

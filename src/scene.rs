@@ -751,11 +751,16 @@ impl Scene {
         for (i, s) in h.size_mm.iter().enumerate() {
             v.positive(&format!("hand.size_mm[{i}]"), *s);
         }
-        let max_scatter = (b.square_mm - p.king.diameter_mm.max(p.queen.diameter_mm)) / 2.0;
+        // A piece may stand over its square's line (a clumsy person), but
+        // one more than a quarter of a square off shows as much on the
+        // neighbour's square as on its own.
+        let max_scatter = b.square_mm / 4.0;
         if h.max_scatter_mm > max_scatter {
             v.fail(
                 "hand.max_scatter_mm",
-                format!("scatter over {max_scatter:.1} mm would put a piece on a square line"),
+                format!(
+                    "scatter over {max_scatter:.1} mm (a quarter of a square) would set pieces half on the neighbouring square"
+                ),
             );
         }
 

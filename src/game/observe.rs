@@ -97,6 +97,26 @@ impl Loop {
         }
     }
 
+    /// Where the pieces of `board` stand within their squares in the last
+    /// frame taken (offsets from the squares' centres, board frame, mm);
+    /// nothing where that frame shows no board or something over it.
+    pub(super) fn locate_pieces(
+        &mut self,
+        board: &shakmaty::Board,
+    ) -> Vec<(shakmaty::Square, [f64; 2])> {
+        let t = Instant::now();
+        let clear = matches!(self.vision.analyse(&self.frame), Ok(r) if !r.occluded);
+        let spots = if clear {
+            self.vision
+                .locate_pieces(&self.frame, board)
+                .unwrap_or_default()
+        } else {
+            Vec::new()
+        };
+        self.timing.vision_s += t.elapsed().as_secs_f64();
+        spots.into_iter().map(|s| (s.square, s.offset_mm)).collect()
+    }
+
     /// Takes frames until `debounce` accepts an unoccluded reading.
     pub(super) fn stable_reading(&mut self) -> Result<Occupancy, String> {
         self.debounce.reset();

@@ -27,6 +27,10 @@ impl Game {
             self.lp.timing.engine_s += t_engine.elapsed().as_secs_f64();
         }
         let reply = reply?;
+        // Where the pieces stand within their squares, seen in the last
+        // frame (the board as the human left it): the grasps aim there.
+        let seen = self.lp.locate_pieces(self.pos.board());
+        self.arm.aim_at_seen(seen);
         let cal = self.arm.commands.calibration.clone();
         let square_mm = self.cfg.scene.board.square_mm;
         let (played, paused_s, pauses, false_pauses) = {

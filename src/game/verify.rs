@@ -90,6 +90,16 @@ impl Game {
                         if let Some(p) = self.arm.graves.physical(after.board(), to) {
                             t.role = p.role;
                         }
+                        // Where the stray piece stands now, as the camera sees it.
+                        if let (crate::robot::planner::Place::Square(from), Some(piece)) =
+                            (t.from, after.board().piece_at(to))
+                        {
+                            let mut now = after.board().clone();
+                            now.discard_piece_at(to);
+                            now.set_piece_at(from, piece);
+                            let seen = self.lp.locate_pieces(&now);
+                            self.arm.aim_at_seen(seen);
+                        }
                     }
                     let script = self
                         .arm

@@ -384,17 +384,29 @@ pub const RELEASE_ABOVE_MM: f64 = 1.0;
 /// Steps for transfers: over the source at carry height, down, close, up,
 /// over the target, down, open, up; park at the end. `robot_point` maps a
 /// board-frame point (mm) to the robot frame (the calibration's training);
-/// table-fixed places go through the layout's table drawing.
+/// table-fixed places go through the layout's table drawing. `seen` gives
+/// where the camera saw the piece standing on a square (its offset from
+/// the square's centre, board frame, mm), if it did: the grasp aims there.
 pub fn steps(
     transfers: &[Transfer],
     layout: &Layout,
     robot_point: &dyn Fn([f64; 2]) -> [f64; 2],
+    seen: &dyn Fn(Square) -> Option<[f64; 2]>,
 ) -> Vec<Step> {
     let mut s = Vec::with_capacity(transfers.len() * 9 + 1);
     for t in transfers {
         let carry = layout.carry_height(t.role);
         let grasp = layout.grasp_height(t.role);
-        let from = layout.robot_point(t.from, robot_point);
+        let from = match t.from {
+            Place::Square(sq) => match seen(sq) {
+                Some(d) => {
+                    let c = layout.board_point(t.from);
+                    robot_point([c[0] + d[0], c[1] + d[1]])
+                }
+                None => layout.robot_point(t.from, robot_point),
+            },
+            _ => layout.robot_point(t.from, robot_point),
+        };
         let to = layout.robot_point(t.to, robot_point);
         let d = layout.diameter(t.role);
         s.push(Step::Open { diameter_mm: d });

@@ -22,6 +22,7 @@ use shakmaty::Board;
 
 use super::board::{self, Cell, Homography, Occupancy, Orientation, Window};
 use super::classify::{feature, Class, ClassMap, Classifier, Domain};
+use super::pieces::{self, Parallax};
 
 /// The most equal readings a move may need (a few frames; at 10 frames a
 /// second this is 5 s).
@@ -49,6 +50,10 @@ pub struct VisionCalibration {
     /// Consecutive identical readings before a move is accepted.
     pub debounce_frames: usize,
     pub domains: Vec<Domain>,
+    /// Where pieces stand within their squares ([`super::pieces`]); absent
+    /// when the calibration was made without the piece set's heights.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub parallax: Option<Parallax>,
 }
 
 /// Why calibration or loading failed.
@@ -135,6 +140,9 @@ impl VisionCalibration {
         }
         if !(0.0..=2.0).contains(&self.frame_ratio) {
             return Err(format!("frame_ratio: {} is not 0..2", self.frame_ratio));
+        }
+        if let Some(p) = &self.parallax {
+            p.check()?;
         }
         if self.a1_corner > 3 {
             return Err(format!("a1_corner: {} is not 0..3", self.a1_corner));
@@ -229,6 +237,10 @@ pub struct CalibrationSettings {
     pub max_distance: f64,
     pub window_radius: f64,
     pub debounce_frames: usize,
+    /// The piece set's heights (pawn, knight, bishop, rook, queen, king)
+    /// and the board's square size, mm, measured with a ruler: with them
+    /// vision also learns where pieces stand within their squares.
+    pub pieces: Option<([f64; 6], f64)>,
 }
 
 impl Default for CalibrationSettings {
@@ -238,6 +250,7 @@ impl Default for CalibrationSettings {
             max_distance: 4.0,
             window_radius: 0.38,
             debounce_frames: 2,
+            pieces: None,
         }
     }
 }
@@ -617,6 +630,7 @@ fn finish(
         occluded_square_share: 0.25,
         debounce_frames: settings.debounce_frames,
         domains,
+        parallax: None,
     };
     let mut map = ClassMap {
         width: w,
@@ -653,7 +667,53 @@ fn finish(
             want.field()
         )));
     }
+    // Without a parallax model vision still reads the board; the robot then
+    // aims at the squares' centres (a set whose pieces show no clean blobs).
+    if let Some((heights_mm, square_mm)) = settings.pieces {
+        cal.parallax = fit_parallax(&map, hm, layout, heights_mm, square_mm).ok();
+    }
     Ok(cal)
+}
+
+/// The parallax model from the calibration frame's pieces, which stand on
+/// their squares' centres.
+///
+/// # Errors
+/// A piece whose blob is not found, or centroids no camera explains.
+fn fit_parallax(
+    map: &ClassMap,
+    hm: &Homography,
+    layout: &Board,
+    heights_mm: [f64; 6],
+    square_mm: f64,
+) -> Result<Parallax, CalibrationError> {
+    let inv =
+        hm.0.try_inverse()
+            .ok_or_else(|| CalibrationError::Frame("the board's homography is singular".into()))?;
+    let mut classes = map;
+    let mut seen = Vec::new();
+    for (sq, piece) in layout.iter() {
+        let class = if piece.color == shakmaty::Color::White {
+            Class::LightPiece
+        } else {
+            Class::DarkPiece
+        };
+        let centre = [
+            u8::from(sq.file()) as f64 + 0.5,
+            u8::from(sq.rank()) as f64 + 0.5,
+        ];
+        let (m, _) =
+            pieces::blob_centroid(&mut classes, hm, &inv, centre, class, &[]).ok_or_else(|| {
+                CalibrationError::Frame(format!("the piece on {sq} shows no blob of its colour"))
+            })?;
+        seen.push((sq, piece.role, m));
+    }
+    Parallax::fit(&seen, heights_mm, square_mm).ok_or_else(|| {
+        CalibrationError::Frame(
+            "the pieces' positions fit no camera's parallax (heights given for another set?)"
+                .into(),
+        )
+    })
 }
 
 /// Domains and occupancy threshold fitted on the chosen squares of a frame

@@ -21,6 +21,7 @@ pub mod board;
 pub mod calibration;
 pub mod classify;
 pub mod overlay;
+pub mod pieces;
 pub mod position;
 
 use image::RgbImage;
@@ -152,6 +153,29 @@ impl Vision {
             evidence,
             occluded,
         })
+    }
+}
+
+impl Vision {
+    /// Where each piece of `board` (the position the frame shows, from the
+    /// chessboard layer) stands within its square ([`pieces`]). Empty when
+    /// the calibration has no parallax model.
+    ///
+    /// # Errors
+    /// Wrong frame size, or no board in the frame.
+    pub fn locate_pieces(
+        &mut self,
+        frame: &RgbImage,
+        board: &shakmaty::Board,
+    ) -> Result<Vec<pieces::Spot>, VisionError> {
+        let (w, h) = self.check_size(frame)?;
+        let Some(parallax) = self.calibration.parallax else {
+            return Ok(Vec::new());
+        };
+        let mut classes = lazy_classes(frame, (w, h), &self.classifier, &mut self.map);
+        let corners = board::find_corners(&mut classes, &mut self.scratch)?;
+        let homography = homography(&self.calibration, &corners)?;
+        Ok(parallax.locate(&mut &mut classes, &homography, board))
     }
 }
 

@@ -139,6 +139,18 @@ fn render_calibrate_and_read_a_move_through_the_cli() {
     );
     assert_eq!(j["occupancy"][1], "DDDD.DDD");
     assert_eq!(j["occupancy"][4], "....L...");
+    // Every piece of the position shown, located within its square (they
+    // stand on their centres in a rendered set-up: within a millimetre).
+    let pieces = j["pieces"].as_array().expect("pieces located");
+    assert_eq!(pieces.len(), 32);
+    let e5 = pieces.iter().find(|p| p["square"] == "e5").expect("e5");
+    let off: Vec<f64> = e5["offset_mm"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert!(off[0].hypot(off[1]) < 1.0, "e5 at {off:?}");
     assert!(d.join("overlay/classes.png").exists() && d.join("overlay/grid.png").exists());
 }
 

@@ -216,3 +216,77 @@ fn a_board_turned_on_the_table_leaves_the_graveyards_and_reserve_where_the_robot
     assert_eq!((p.failed, p.knocked_over), (0, 0), "{p:?}");
     assert!(p.max_mm < 3.0, "{p:?}");
 }
+
+/// A king set down 6 mm off its centre — beyond its 4.5 mm capture radius —
+/// in eight directions: the grasp aimed where vision sees it plays the move
+/// cleanly every time (placed ≈ 1.1 mm from d2's centre); aimed at the
+/// square's centre, two of the eight are held off the axis and set down
+/// 3.7 and 4.9 mm off.
+#[test]
+fn the_grasp_aims_where_vision_sees_the_piece() {
+    if !graphics_adapter() {
+        return;
+    }
+    let scene = default_scene();
+    let mut vision = marineblue::vision::Vision::new(rig::calibrate_vision(&scene, 1).unwrap());
+    let cal = rig::calibrate_robot(&scene, 1).unwrap();
+    let pos = position("4k3/8/8/8/8/8/8/4K3 w - - 0 1");
+    let m = UciMove::from_ascii(b"e1d2").unwrap().to_move(&pos).unwrap();
+    let after = pos.clone().play(m).unwrap();
+    let mut failed_at_centre = 0;
+    for d in [
+        [6.0, 0.0],
+        [0.0, 6.0],
+        [-6.0, 0.0],
+        [0.0, -6.0],
+        [4.2, 4.2],
+        [-4.2, 4.2],
+        [4.2, -4.2],
+        [-4.2, -4.2],
+    ] {
+        for aim in [true, false] {
+            let mut world = World::new(&scene, pos.board(), 4);
+            let king = world.piece_on(shakmaty::Square::E1).unwrap();
+            world.nudge_piece(king, d);
+            world.settle(1.0);
+            let mut arm = RobotArm::new(&scene, cal.clone());
+            if aim {
+                let frame = marineblue::render::Camera::new(&scene, 3)
+                    .unwrap()
+                    .capture(&world)
+                    .unwrap();
+                let spots = vision.locate_pieces(&frame, pos.board()).unwrap();
+                let seen = spots
+                    .iter()
+                    .find(|s| s.square == shakmaty::Square::E1)
+                    .unwrap();
+                let e = (seen.offset_mm[0] - d[0]).hypot(seen.offset_mm[1] - d[1]);
+                assert!(e < 1.0, "{d:?}: seen at {:?}", seen.offset_mm);
+                arm.aim_at_seen(spots.iter().map(|s| (s.square, s.offset_mm)));
+            }
+            {
+                let mut drv = SimDriver::new(&mut world);
+                arm.play(pos.board(), &m, &mut drv).unwrap();
+            }
+            world.settle(2.0);
+            let clean = world.true_board() == *after.board()
+                && world.knocked_over() == 0
+                && world
+                    .piece_on(shakmaty::Square::D2)
+                    .is_some_and(|i| world.offset_from_square_mm(i, shakmaty::Square::D2) <= 3.0);
+            if aim {
+                assert!(
+                    clean,
+                    "{d:?}: aimed where it was seen, the move failed: {}",
+                    world.true_board()
+                );
+            } else if !clean {
+                failed_at_centre += 1;
+            }
+        }
+    }
+    assert!(
+        failed_at_centre >= 1,
+        "aimed at the centre, every grasp still worked"
+    );
+}

@@ -409,3 +409,66 @@ fn real_frame_board_found_by_its_corners() {
         );
     }
 }
+
+/// Pieces set down up to 6 mm off their centres, in the start position and
+/// two positions of random play, in the default scene and on a turned
+/// board: vision finds each base's centre within 1 mm (the true offsets are
+/// the twin's, turned into the board's own frame).
+#[test]
+fn pieces_are_located_within_their_squares_to_a_millimetre() {
+    for path in ["scenes/marineblue.toml", "scenes/turned-board.toml"] {
+        let scene = Scene::load(&repo_path(path)).unwrap();
+        let Some(cal) = calibrated(&scene) else {
+            return;
+        };
+        let fit = cal
+            .parallax
+            .expect("the twin's calibration knows the set's heights");
+        assert!(fit.rms_mm < 0.5, "{path}: {fit:?}");
+        let mut vision = Vision::new(cal);
+        let (s, c) = scene.board.rotation_deg.to_radians().sin_cos();
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
+        let mut worst = 0.0f64;
+        let mut located = 0;
+        for (k, pos) in [
+            Chess::default(),
+            random_position(3, 24),
+            random_position(5, 50),
+        ]
+        .iter()
+        .enumerate()
+        {
+            let board = pos.board().clone();
+            let mut world = World::new(&scene, &board, k as u64 + 1);
+            for (sq, _) in board.iter() {
+                let i = world.piece_on(sq).unwrap();
+                let r = 6.0 * rng.random_range(0.0f64..1.0).sqrt();
+                let a = rng.random_range(0.0..std::f64::consts::TAU);
+                world.nudge_piece(i, [r * a.cos(), r * a.sin()]);
+            }
+            world.settle(2.0);
+            let frame = marineblue::render::Camera::new(&scene, 10 + k as u64)
+                .unwrap()
+                .capture(&world)
+                .unwrap();
+            let spots = vision.locate_pieces(&frame, &board).unwrap();
+            assert_eq!(spots.len(), board.occupied().count(), "{path} position {k}");
+            for spot in spots {
+                let i = world.piece_on(spot.square).unwrap();
+                let (p, _) = world.piece_pose_mm(i);
+                let centre = marineblue::sim::frames::square_center_mm(
+                    &scene,
+                    u8::from(spot.square.file()),
+                    u8::from(spot.square.rank()),
+                );
+                let (dx, dy) = (p[0] - centre[0], p[1] - centre[1]);
+                let truth = [dx * c + dy * s, -dx * s + dy * c];
+                let e = (spot.offset_mm[0] - truth[0]).hypot(spot.offset_mm[1] - truth[1]);
+                worst = worst.max(e);
+                located += 1;
+            }
+        }
+        assert!(worst <= 1.0, "{path}: a piece located {worst:.2} mm off");
+        eprintln!("{path}: {located} pieces, worst {worst:.2} mm");
+    }
+}
