@@ -179,6 +179,10 @@ enum Command {
         calibration: Option<PathBuf>,
         #[arg(long, default_value = marineblue::scene::DEFAULT_SCENE_PATH)]
         scene: PathBuf,
+        /// The script and each step's smallest clearance to the pieces
+        /// robot control believes stand on the board, as JSON.
+        #[arg(long)]
+        json: bool,
     },
     /// Run a Robix script against a driver.
     Robix {
@@ -766,6 +770,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             mv,
             calibration,
             scene,
+            json,
         } => {
             use shakmaty::Position;
             let scene = load_scene(&scene)?;
@@ -784,8 +789,24 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             };
             let mut arm = marineblue::rig::RobotArm::new(&scene, cal);
             let script = arm.script_for(pos.board(), &m)?;
-            println!("# {mv} in {fen}");
-            print!("{script}");
+            if json {
+                let least = arm
+                    .last_clearances
+                    .iter()
+                    .min_by(|a, b| a.clearance_mm.total_cmp(&b.clearance_mm));
+                let out = serde_json::json!({
+                    "fen": fen,
+                    "move": mv,
+                    "script": script,
+                    "clearances": arm.last_clearances,
+                    "min_clearance_mm": least.map(|c| c.clearance_mm),
+                    "replanned": arm.last_replanned,
+                });
+                println!("{}", serde_json::to_string_pretty(&out)?);
+            } else {
+                println!("# {mv} in {fen}");
+                print!("{script}");
+            }
             Ok(ExitCode::SUCCESS)
         }
         Command::Vision {

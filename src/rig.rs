@@ -66,6 +66,7 @@ pub fn calibrate_vision(scene: &Scene, seed: u64) -> Result<VisionCalibration, R
 // ── Robot control in the twin ───────────────────────────────────────────
 
 use crate::robot::calibration::{self as robot_cal, CalibrationPlan, RobotCalibration};
+use crate::robot::clearance::{self, ArmState, BodyDrawing, Carried, Obstacle};
 use crate::robot::command::{CommandLayer, Gripper};
 use crate::robot::planner::{self, Graveyards, Layout};
 use crate::robot::robix::{Dialect, Interpreter, RobixError};
@@ -195,6 +196,46 @@ pub struct RobotArm {
     /// piece's offset from its square's centre (board frame, mm). The next
     /// script's grasps aim there; then it is forgotten (the pieces move).
     pub seen_offsets_mm: std::collections::HashMap<shakmaty::Square, [f64; 2]>,
+    /// The drawing's figures of the parts the clearance sweep models.
+    pub body: BodyDrawing,
+    /// The last move's smallest clearance per step that moves the arm
+    /// (robot control's own sweep against the pieces it believes stand).
+    pub last_clearances: Vec<StepClearance>,
+    /// The steps of the last move given another way down by the clearance
+    /// check, described.
+    pub last_replanned: Vec<String>,
+    /// Where the check looked for another way down: the least clearance of
+    /// the last move's first plan, mm.
+    pub first_plan_least_clearance_mm: Option<f64>,
+}
+
+/// The smallest clearance of one step of a move's plan.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct StepClearance {
+    /// Index into the move's steps.
+    pub step: usize,
+    pub purpose: String,
+    pub clearance_mm: f64,
+    /// The part of the arm nearest a piece, and that piece's square.
+    pub part: String,
+    pub nearest: String,
+}
+
+/// A descent passing a believed piece closer than this gets another
+/// approach angle if one passes it wider, mm.
+pub const MIN_CLEARANCE_MM: f64 = 3.0;
+
+/// The drawing's figures of segment 4, the palm and the fingers.
+pub fn robot_body(scene: &Scene) -> BodyDrawing {
+    let g = &scene.arm.gripper;
+    BodyDrawing {
+        segment_width_mm: scene.arm.segment_width_mm,
+        segment_thickness_mm: crate::sim::arm::SEGMENT_THICKNESS_MM,
+        finger_length_mm: g.finger_length_mm,
+        finger_thickness_mm: g.finger_thickness_mm,
+        finger_width_mm: g.finger_width_mm,
+        palm_above_grasp_mm: crate::sim::arm::palm_clearance_mm(g),
+    }
 }
 
 /// The largest offset from its square's centre a grasp aims at, mm: a
@@ -219,6 +260,10 @@ impl RobotArm {
             interpreter,
             last_script: String::new(),
             seen_offsets_mm: Default::default(),
+            body: robot_body(scene),
+            last_clearances: Vec::new(),
+            last_replanned: Vec::new(),
+            first_plan_least_clearance_mm: None,
         }
     }
 
@@ -240,7 +285,248 @@ impl RobotArm {
     /// Planning or an unreachable pose.
     pub fn script_for(&mut self, board: &Board, mv: &shakmaty::Move) -> Result<String, ArmError> {
         let transfers = planner::transfers(board, mv, &mut self.graves)?;
-        self.script_for_transfers(&transfers)
+        let seen = self.seen_offsets_mm.clone();
+        let before = self.commands.clone();
+        let mut script = self.script_for_transfers(&transfers)?;
+        let obstacles = self.obstacles(board, &seen, &transfers);
+        self.last_clearances = self.clearances(&obstacles, &transfers);
+        // Where a grasp's descent passes a believed piece closer than the
+        // margin, fingers opened less wide may pass it wider.
+        let narrower = self.narrower_openings(&obstacles, &transfers, &seen);
+        self.last_replanned.clear();
+        self.first_plan_least_clearance_mm = None;
+        if !narrower.is_empty() {
+            let mut said: Vec<String> = narrower
+                .iter()
+                .map(|(step, m)| {
+                    let t = &transfers[step / planner::STEPS_PER_TRANSFER];
+                    format!(
+                        "step {step}: fingers opened {m:.0} mm wider than the piece on {}",
+                        t.from
+                    )
+                })
+                .collect();
+            said.sort();
+            let ran = self.commands.clone();
+            self.commands = before;
+            self.commands.open_margins = narrower;
+            self.seen_offsets_mm = seen;
+            let again = self.script_for_transfers(&transfers);
+            self.commands.open_margins.clear();
+            let least =
+                |c: &[StepClearance]| c.iter().map(|c| c.clearance_mm).fold(f64::MAX, f64::min);
+            let first = std::mem::take(&mut self.last_clearances);
+            self.first_plan_least_clearance_mm = Some(least(&first));
+            match again {
+                // The narrower fingers only where the whole move then clears wider.
+                Ok(s) if least(&self.clearances(&obstacles, &transfers)) > least(&first) => {
+                    script = s;
+                    self.last_clearances = self.clearances(&obstacles, &transfers);
+                    self.last_replanned = said;
+                }
+                _ => {
+                    self.commands = ran;
+                    self.last_clearances = first;
+                }
+            }
+        }
+        Ok(script)
+    }
+
+    /// The pieces robot control believes stand on the board during each
+    /// transfer: `board` before the move at the seen offsets, updated
+    /// transfer by transfer; the piece a transfer moves is in the gripper,
+    /// not in the way. Table-fixed places (graveyards, reserve) hold no
+    /// obstacles here.
+    fn obstacles(
+        &self,
+        board: &Board,
+        seen: &std::collections::HashMap<shakmaty::Square, [f64; 2]>,
+        transfers: &[planner::Transfer],
+    ) -> Vec<Vec<Obstacle>> {
+        let cal = &self.commands.calibration;
+        let layout = &self.layout;
+        let standing = |sq: shakmaty::Square, role: shakmaty::Role, offset: [f64; 2]| {
+            let c = layout.board_point(planner::Place::Square(sq));
+            Obstacle {
+                centre_mm: cal.robot_point([c[0] + offset[0], c[1] + offset[1]]),
+                diameter_mm: layout.diameter(role),
+                height_mm: layout.height(role),
+                label: sq.to_string(),
+            }
+        };
+        let mut believed: Vec<(shakmaty::Square, Obstacle)> = board
+            .iter()
+            .map(|(sq, p)| {
+                let role = self.graves.physical(board, sq).map_or(p.role, |q| q.role);
+                (
+                    sq,
+                    standing(sq, role, seen.get(&sq).copied().unwrap_or([0.0; 2])),
+                )
+            })
+            .collect();
+        let mut out = Vec::with_capacity(transfers.len());
+        for t in transfers {
+            out.push(
+                believed
+                    .iter()
+                    .filter(|(s, _)| t.from != planner::Place::Square(*s))
+                    .map(|(_, o)| o.clone())
+                    .collect(),
+            );
+            if let planner::Place::Square(from) = t.from {
+                believed.retain(|(s, _)| *s != from);
+            }
+            if let planner::Place::Square(to) = t.to {
+                believed.push((to, standing(to, t.role, [0.0; 2])));
+            }
+        }
+        out
+    }
+
+    /// The arm as robot control believes it stands at servo units reached
+    /// from `from` (each servo's map of the direction it moved in), holding
+    /// `carried`.
+    fn arm_state(&self, units: &[i32; 5], from: &[i32; 5], carried: Option<Carried>) -> ArmState {
+        let cal = &self.commands.calibration;
+        let map = |i: usize| {
+            if units[i] < from[i] {
+                cal.maps_down.get(i).unwrap_or(&cal.maps[i])
+            } else {
+                &cal.maps[i]
+            }
+        };
+        ArmState {
+            joints_deg: std::array::from_fn(|i| map(i).angle_deg(units[i] as f64)),
+            opening_mm: self.commands.opening_mm(units[4]),
+            carried,
+        }
+    }
+
+    /// The last script's trace as poses: each entry's units, reached from
+    /// the entry before.
+    fn traced_states(&self) -> Vec<(usize, ArmState)> {
+        let trace = &self.commands.trace;
+        trace
+            .iter()
+            .enumerate()
+            .map(|(i, (step, units))| {
+                let from = if i > 0 { &trace[i - 1].1 } else { units };
+                (*step, self.arm_state(units, from, None))
+            })
+            .collect()
+    }
+
+    fn carried(&self, t: &planner::Transfer) -> Carried {
+        Carried {
+            diameter_mm: self.layout.diameter(t.role),
+            height_mm: self.layout.height(t.role),
+            grip_below_top_mm: self.layout.grip_below_top_mm,
+        }
+    }
+
+    /// The smallest clearance of each step of the last script that moves the
+    /// arm, swept against `obstacles` (per transfer).
+    fn clearances(
+        &self,
+        obstacles: &[Vec<Obstacle>],
+        transfers: &[planner::Transfer],
+    ) -> Vec<StepClearance> {
+        let arm = self.commands.arm();
+        let states = self.traced_states();
+        let mut out: Vec<StepClearance> = Vec::new();
+        for w in states.windows(2) {
+            let step = w[1].0;
+            let k = step / planner::STEPS_PER_TRANSFER;
+            let (Some(t), Some(obstacles)) = (transfers.get(k), obstacles.get(k)) else {
+                break;
+            };
+            let (purpose, holding) = planner::step_purpose(t, step % planner::STEPS_PER_TRANSFER);
+            let carried = holding.then(|| self.carried(t));
+            let near = clearance::sweep(
+                arm,
+                &self.body,
+                &ArmState { carried, ..w[0].1 },
+                &ArmState { carried, ..w[1].1 },
+                obstacles,
+            );
+            let Some(near) = near else {
+                continue;
+            };
+            match out.last_mut() {
+                Some(last) if last.step == step => {
+                    if near.clearance_mm < last.clearance_mm {
+                        last.clearance_mm = near.clearance_mm;
+                        last.part = near.part.to_string();
+                        last.nearest = near.obstacle;
+                    }
+                }
+                _ => out.push(StepClearance {
+                    step,
+                    purpose,
+                    clearance_mm: near.clearance_mm,
+                    part: near.part.to_string(),
+                    nearest: near.obstacle,
+                }),
+            }
+        }
+        out
+    }
+
+    /// Fingers opened less wide for the grasps whose descent passes a
+    /// believed piece closer than [`MIN_CLEARANCE_MM`], around a piece the
+    /// camera located (so the aim's error is the arm's, not the person's
+    /// scatter): down to 7 mm wider than the piece, 3.5 mm each side, where
+    /// the bottom pose then clears the pieces at least 0.5 mm wider. Keyed by
+    /// the transfer's `Open` step. (Another approach angle was tried too: in
+    /// the twin it knocked pieces the robot's model said it cleared wider —
+    /// the model is of the arm as calibrated, not as built — so it is not.)
+    fn narrower_openings(
+        &self,
+        obstacles: &[Vec<Obstacle>],
+        transfers: &[planner::Transfer],
+        seen: &std::collections::HashMap<shakmaty::Square, [f64; 2]>,
+    ) -> std::collections::HashMap<usize, f64> {
+        let arm = self.commands.arm();
+        let states = self.traced_states();
+        let default_margin = self.commands.gripper.open_margin_mm;
+        let mut margins = std::collections::HashMap::new();
+        for (k, t) in transfers.iter().enumerate() {
+            let located = matches!(t.from, planner::Place::Square(sq) if seen.contains_key(&sq));
+            let open = k * planner::STEPS_PER_TRANSFER;
+            let (descent, closed) = (open + 2, open + 3);
+            let tight = self
+                .last_clearances
+                .iter()
+                .any(|c| (descent..=closed).contains(&c.step) && c.clearance_mm < MIN_CLEARANCE_MM);
+            if !located || !tight {
+                continue;
+            }
+            // The bottom pose as planned: the descent's last move.
+            let Some(&(_, planned)) = states.iter().rev().find(|(s, _)| *s == descent) else {
+                continue;
+            };
+            let d = self.layout.diameter(t.role);
+            let score = |margin: f64| {
+                let s = ArmState {
+                    opening_mm: self.commands.gripper.open_mm.min(d + margin),
+                    ..planned
+                };
+                clearance::clearance(arm, &self.body, &s, &obstacles[k])
+                    .map_or(f64::MAX, |n| n.clearance_mm)
+            };
+            let mut best = (score(default_margin) + 0.5, None);
+            for margin in [8.0, 7.0] {
+                let c = score(margin);
+                if margin < default_margin && c > best.0 {
+                    best = (c, Some(margin));
+                }
+            }
+            if let (_, Some(margin)) = best {
+                margins.insert(open, margin);
+            }
+        }
+        margins
     }
 
     /// Books a move somebody else played on the board (the human's, seen by

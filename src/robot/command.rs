@@ -75,6 +75,13 @@ pub struct CommandLayer {
     /// Last targets sent, units (servos 1–5).
     pub targets: [i32; 5],
     over: Option<([f64; 2], f64, f64, Elbow)>,
+    /// The last script's targets after each move it sent, with the index of
+    /// the step that sent it (for the clearance sweep).
+    pub trace: Vec<(usize, [i32; 5])>,
+    step: usize,
+    /// How much wider than the piece to open at the `Open` step of that
+    /// index instead of the gripper's `open_margin_mm`, mm.
+    pub open_margins: std::collections::HashMap<usize, f64>,
 }
 
 /// Vertical moves go in steps of this size, mm.
@@ -98,6 +105,9 @@ impl CommandLayer {
             arm,
             targets: start_units,
             over: None,
+            trace: Vec::new(),
+            step: 0,
+            open_margins: Default::default(),
         }
     }
 
@@ -124,6 +134,20 @@ impl CommandLayer {
         );
         let _ = writeln!(out, "pause 0");
         self.targets[..4].copy_from_slice(&units);
+        self.trace.push((self.step, self.targets));
+    }
+
+    /// The opening between the finger faces the robot believes gripper
+    /// units give, mm.
+    pub fn opening_mm(&self, units: i32) -> f64 {
+        let g = &self.gripper;
+        let angle = self.calibration.maps[4].angle_deg(units as f64);
+        (g.opening_at_zero_deg_mm + g.opening_mm_per_deg * angle).max(0.0)
+    }
+
+    /// The arm model robot control plans with (the calibration's).
+    pub fn arm(&self) -> &ArmModel {
+        &self.arm
     }
 
     fn units_for(
@@ -154,21 +178,27 @@ impl CommandLayer {
     /// A pose out of reach for the calibrated arm.
     pub fn script(&mut self, steps: &[Step]) -> Result<String, CommandError> {
         let mut out = String::new();
-        for step in steps {
+        self.trace.clear();
+        self.trace.push((0, self.targets));
+        for (index, step) in steps.iter().enumerate() {
+            self.step = index;
             match *step {
                 Step::Open { diameter_mm } => {
-                    let u = self.gripper_units(
-                        self.gripper
-                            .open_mm
-                            .min(diameter_mm + self.gripper.open_margin_mm),
-                    );
+                    let margin = self
+                        .open_margins
+                        .get(&index)
+                        .copied()
+                        .unwrap_or(self.gripper.open_margin_mm);
+                    let u = self.gripper_units(self.gripper.open_mm.min(diameter_mm + margin));
                     let _ = writeln!(out, "move 5 to {u}\npause 2");
                     self.targets[4] = u;
+                    self.trace.push((index, self.targets));
                 }
                 Step::Close { diameter_mm } => {
                     let u = self.gripper_units((diameter_mm - self.gripper.squeeze_mm).max(0.0));
                     let _ = writeln!(out, "move 5 to {u}\npause 2");
                     self.targets[4] = u;
+                    self.trace.push((index, self.targets));
                 }
                 Step::Over {
                     point_mm,

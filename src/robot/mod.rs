@@ -4,6 +4,7 @@
 //! is native-command text.
 
 pub mod calibration;
+pub mod clearance;
 pub mod command;
 pub mod driver;
 pub mod hosted;

@@ -19,6 +19,18 @@ pub enum Place {
     Reserve(Color),
 }
 
+impl std::fmt::Display for Place {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Place::Square(sq) => write!(f, "{sq}"),
+            Place::Graveyard { color, slot } => {
+                write!(f, "{color:?}'s graveyard slot {}", slot + 1)
+            }
+            Place::Reserve(color) => write!(f, "{color:?}'s reserve"),
+        }
+    }
+}
+
 /// One pick-and-place.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Transfer {
@@ -154,7 +166,7 @@ impl std::fmt::Display for StandIn {
         let whence = match self.from {
             Place::Reserve(_) => "the reserve".to_string(),
             Place::Graveyard { slot, .. } => format!("graveyard slot {}", slot + 1),
-            Place::Square(sq) => sq.to_string(),
+            square => square.to_string(),
         };
         write!(
             f,
@@ -380,6 +392,26 @@ pub fn transfers(
 
 /// A piece is let go this far above where it stands, mm (it drops onto the board).
 pub const RELEASE_ABOVE_MM: f64 = 1.0;
+
+/// Steps [`steps`] writes per transfer (then one park).
+pub const STEPS_PER_TRANSFER: usize = 9;
+
+/// What step `k` (0-based, within its transfer) of a transfer does, and
+/// whether the piece is in the gripper while the arm makes it.
+pub fn step_purpose(t: &Transfer, k: usize) -> (String, bool) {
+    let (from, to) = (t.from.to_string(), t.to.to_string());
+    match k {
+        0 => (format!("open over {from}"), false),
+        1 => (format!("over {from} at carry height"), false),
+        2 => (format!("down to the piece on {from}"), false),
+        3 => (format!("close on the piece on {from}"), false),
+        4 => (format!("lift it from {from}"), true),
+        5 => (format!("carry it over {to}"), true),
+        6 => (format!("down to {to}"), true),
+        7 => (format!("let it go on {to}"), false),
+        _ => (format!("up from {to}"), false),
+    }
+}
 
 /// Steps for transfers: over the source at carry height, down, close, up,
 /// over the target, down, open, up; park at the end. `robot_point` maps a

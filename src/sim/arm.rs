@@ -29,7 +29,8 @@ pub const CENTRING_S: f64 = 0.15;
 pub const CONTROLLER_FRAME_S: f64 = 0.02;
 /// Channels on the RCS-6 box (servo 6 — gripper rotation — is not fitted).
 pub const CHANNELS: usize = 6;
-const SEGMENT_THICKNESS_MM: f64 = 6.0;
+/// Thickness of the segments (visual and collision), mm: the drawing's.
+pub const SEGMENT_THICKNESS_MM: f64 = 6.0;
 
 /// The arm's geometry as built (true, from the scene).
 #[derive(Debug, Clone)]
@@ -129,7 +130,12 @@ pub struct SimArm {
 /// piece (held `grip_below_top_mm` under its top), with 6 mm to spare for the
 /// palm's tilt.
 fn palm_clearance(g: &ArmGeometry) -> f64 {
-    g.gripper.grip_below_top_mm + 6.0
+    palm_clearance_mm(&g.gripper)
+}
+
+/// The gripper's drawing: the palm ends this far above the grasp point, mm.
+pub fn palm_clearance_mm(g: &scene::Gripper) -> f64 {
+    g.grip_below_top_mm + 6.0
 }
 
 /// Length of the palm from the end of segment 4 along the gripper, mm.

@@ -290,3 +290,91 @@ fn the_grasp_aims_where_vision_sees_the_piece() {
         "aimed at the centre, every grasp still worked"
     );
 }
+
+/// Robot control sweeps its own model of segment 4, the palm, the fingers
+/// and a carried piece along each planned step against the pieces it
+/// believes stand (parry3d): every step that moves the arm has a
+/// clearance, the nearest piece is a neighbour of the move's squares, and
+/// where a grasp's descent between neighbours passes closer than the margin
+/// the fingers open less around a located piece, only where the move then
+/// clears wider — for one of these start-position moves it does. `plan
+/// --json` reports it.
+#[test]
+fn the_robot_checks_its_own_clearance_along_each_step() {
+    let scene = default_scene();
+    let cal = rig::calibrate_robot(&scene, 1).unwrap();
+    let pos = Chess::default();
+    let mut improved = 0;
+    for uci in ["g1f3", "b1c3", "e2e4", "d2d4"] {
+        let mut arm = RobotArm::new(&scene, cal.clone());
+        // As if the camera had located every piece on its centre.
+        arm.aim_at_seen(
+            pos.board()
+                .occupied()
+                .into_iter()
+                .map(|sq| (sq, [0.0, 0.0])),
+        );
+        let m = UciMove::from_ascii(uci.as_bytes())
+            .unwrap()
+            .to_move(&pos)
+            .unwrap();
+        arm.script_for(pos.board(), &m).unwrap();
+        let c = &arm.last_clearances;
+        // Down, close, lift, carry, down, open, up at least.
+        assert!(c.len() >= 7, "{uci}: {c:?}");
+        let tightest = c
+            .iter()
+            .min_by(|a, b| a.clearance_mm.total_cmp(&b.clearance_mm))
+            .unwrap();
+        let near: shakmaty::Square = tightest.nearest.parse().unwrap();
+        let from = m.from().unwrap();
+        assert!(
+            near.distance(from) <= 1 || near.distance(m.to()) <= 1,
+            "{uci}: nearest {near}"
+        );
+        if let Some(first) = arm.first_plan_least_clearance_mm {
+            assert!(
+                tightest.clearance_mm >= first,
+                "{uci}: {first:.2} → {:.2}",
+                tightest.clearance_mm
+            );
+            if tightest.clearance_mm > first {
+                assert!(!arm.last_replanned.is_empty());
+                improved += 1;
+            }
+        }
+        eprintln!(
+            "{uci}: least clearance {:.2} mm ({} {}), first plan {:?}, {:?}",
+            tightest.clearance_mm,
+            tightest.part,
+            tightest.nearest,
+            arm.first_plan_least_clearance_mm,
+            arm.last_replanned
+        );
+    }
+    assert!(improved >= 1, "no descent was given a wider way down");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_marineblue"))
+        .args([
+            "plan",
+            "--fen",
+            "rnbqkbnr/pppppppp/8/8/8/8/PPPPPPPP/RNBQKBNR w KQkq - 0 1",
+            "--move",
+            "g1f3",
+            "--json",
+        ])
+        .current_dir(repo_path(""))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(j["script"].as_str().unwrap().contains("move 1 to"));
+    assert!(j["min_clearance_mm"].as_f64().unwrap() > 0.0);
+    let steps = j["clearances"].as_array().unwrap();
+    assert!(steps
+        .iter()
+        .all(|s| s["purpose"].is_string() && s["part"].is_string()));
+}

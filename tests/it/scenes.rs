@@ -116,13 +116,9 @@ fn every_shipped_scene_plays_full_games_cleanly() {
                 r["final_fen"].as_str().unwrap().split(' ').next().unwrap(),
                 "{name} seed {seed}"
             );
-            // The goal is 3 mm everywhere; worn servos still place up to
-            // ≈ 3.9 mm (issue 16's first point, not met yet).
-            let limit = if name == "worn-servos" { 4.5 } else { 3.0 };
-            assert!(
-                max <= limit,
-                "{name} seed {seed}: placement max {max:.2} mm"
-            );
+            // 3 mm everywhere, worn servos too (the grasps aim where the
+            // camera sees each piece).
+            assert!(max <= 3.0, "{name} seed {seed}: placement max {max:.2} mm");
             assert!(
                 mean <= 1.5,
                 "{name} seed {seed}: placement mean {mean:.2} mm"
