@@ -32,16 +32,8 @@ pub fn frame_of(scene: &Scene, board: &Board, seed: u64) -> Result<RgbImage, Rig
 
 /// The vision calibration settings a person takes from the board with a ruler.
 pub fn vision_settings(scene: &Scene) -> CalibrationSettings {
-    use shakmaty::Role;
-    let heights = [
-        Role::Pawn,
-        Role::Knight,
-        Role::Bishop,
-        Role::Rook,
-        Role::Queen,
-        Role::King,
-    ]
-    .map(|r| scene.pieces.shape(r).height_mm);
+    // Role::ALL runs pawn, knight, bishop, rook, queen, king.
+    let heights = shakmaty::Role::ALL.map(|r| scene.pieces.shape(r).height_mm);
     CalibrationSettings {
         frame_ratio: scene.board.frame_width_mm / scene.board.square_mm,
         pieces: Some((heights, scene.board.square_mm)),
@@ -76,16 +68,9 @@ use crate::sim::instruments::{SimBench, APPROACH_UNITS};
 
 /// The piece set and board drawing as robot control knows them.
 pub fn robot_layout(scene: &Scene) -> Layout {
-    use shakmaty::Role;
     let p = &scene.pieces;
-    let roles = [
-        Role::Pawn,
-        Role::Knight,
-        Role::Bishop,
-        Role::Rook,
-        Role::Queen,
-        Role::King,
-    ];
+    // Pawn, knight, bishop, rook, queen, king: the layout's order.
+    let roles = shakmaty::Role::ALL;
     Layout {
         white_slots_mm: scene.graveyard.white.slots_mm(),
         black_slots_mm: scene.graveyard.black.slots_mm(),

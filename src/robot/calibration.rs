@@ -336,17 +336,11 @@ impl RobotCalibration {
                 mid_deg: m.angle_deg(0.0),
             }
         };
-        let l = self.lengths_mm;
-        ArmModel {
-            l1_mm: l[0],
-            l2_mm: l[1],
-            l3_mm: l[2],
-            l4_mm: l[3],
-            gripper_length_mm: l[4],
-            plane_height_mm: self.plane_height_mm,
-            joints: [range(0), range(1), range(2), range(3)],
-            gamma_step_deg: 5.0,
-        }
+        ArmModel::from_lengths(
+            self.lengths_mm,
+            self.plane_height_mm,
+            [range(0), range(1), range(2), range(3)],
+        )
     }
 
     /// Units for joint angles (servos 1–4); `None` if a map cannot be inverted.

@@ -150,6 +150,27 @@ impl ArmModel {
         }
     }
 
+    /// The model of an arm of lengths l1, l2, l3, l4 and h (mm) with its
+    /// segments' plane at `plane_height_mm` and this joint travel; the
+    /// paper's 5° approach sweep.
+    pub fn from_lengths(
+        lengths_mm: [f64; 5],
+        plane_height_mm: f64,
+        joints: [JointRange; 4],
+    ) -> ArmModel {
+        let l = lengths_mm;
+        ArmModel {
+            l1_mm: l[0],
+            l2_mm: l[1],
+            l3_mm: l[2],
+            l4_mm: l[3],
+            gripper_length_mm: l[4],
+            plane_height_mm,
+            joints,
+            gamma_step_deg: 5.0,
+        }
+    }
+
     /// Grasp point (x, y, z) of a pose, robot frame, mm.
     pub fn forward(&self, joints_deg: [f64; 4]) -> [f64; 3] {
         let [t1, t2, t3, a] = joints_deg.map(f64::to_radians);

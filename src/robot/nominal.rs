@@ -32,16 +32,11 @@ pub fn arm_model(scene: &Scene) -> ArmModel {
 
 /// An arm model with the drawing's lengths and the given joint travel.
 pub fn with_drawing_lengths(a: &crate::scene::Arm, joints: [JointRange; 4]) -> ArmModel {
-    ArmModel {
-        l1_mm: a.l1_mm,
-        l2_mm: a.l2_mm,
-        l3_mm: a.l3_mm,
-        l4_mm: a.l4_mm,
-        gripper_length_mm: a.gripper_length_mm,
-        plane_height_mm: a.plane_height_mm,
+    ArmModel::from_lengths(
+        [a.l1_mm, a.l2_mm, a.l3_mm, a.l4_mm, a.gripper_length_mm],
+        a.plane_height_mm,
         joints,
-        gamma_step_deg: 5.0,
-    }
+    )
 }
 
 /// Nominal units for joint angles (datasheet scale around the design bends).

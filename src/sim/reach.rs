@@ -36,17 +36,11 @@ pub fn true_arm_model(scene: &Scene) -> ArmModel {
             mid_deg: s.true_map.angle_deg(0.0),
         }
     };
-    let l = a.true_lengths_mm();
-    ArmModel {
-        l1_mm: l[0],
-        l2_mm: l[1],
-        l3_mm: l[2],
-        l4_mm: l[3],
-        gripper_length_mm: l[4],
-        plane_height_mm: a.true_plane_height_mm(),
-        joints: [range(0), range(1), range(2), range(3)],
-        gamma_step_deg: 5.0,
-    }
+    ArmModel::from_lengths(
+        a.true_lengths_mm(),
+        a.true_plane_height_mm(),
+        [range(0), range(1), range(2), range(3)],
+    )
 }
 
 /// A board-frame point (mm) in the robot frame of the scene's true base pose.
