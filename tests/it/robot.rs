@@ -378,3 +378,55 @@ fn the_robot_checks_its_own_clearance_along_each_step() {
         .iter()
         .all(|s| s["purpose"].is_string() && s["part"].is_string()));
 }
+
+/// The arm learns where to aim from where the camera saw its own pieces
+/// land: misses that are an affine map of the aim (what calibration got
+/// wrong: a shift, a turn, a scale) are undone once enough landings are
+/// known; an implausible sighting is not learnt from.
+#[test]
+fn the_arm_learns_where_to_aim_from_its_landings() {
+    use marineblue::robot::calibration::apply_affine;
+    let scene = default_scene();
+    let mut arm = RobotArm::new(&scene, rig::calibrate_robot(&scene, 1).unwrap());
+    // The arm's miss: landed = M(aimed), 1.5 mm and −1 mm off, turned 0.3°.
+    let (s, c) = 0.3f64.to_radians().sin_cos();
+    let miss = [c, -s, 1.5, s, c, -1.0];
+    let centre = |sq: shakmaty::Square| {
+        [
+            (u8::from(sq.file()) as f64 + 0.5) * 30.0,
+            (u8::from(sq.rank()) as f64 + 0.5) * 30.0,
+        ]
+    };
+    arm.note_landing(shakmaty::Square::E4, [40.0, 0.0]);
+    assert!(
+        arm.landings.is_empty(),
+        "a piece seen 40 mm off is not a landing"
+    );
+    for (k, sq) in shakmaty::Square::ALL.iter().step_by(5).enumerate() {
+        let aimed = arm
+            .set_down_correction
+            .map_or(centre(*sq), |m| apply_affine(&m, centre(*sq)));
+        let landed = apply_affine(&miss, aimed);
+        let c = centre(*sq);
+        arm.note_landing(*sq, [landed[0] - c[0], landed[1] - c[1]]);
+        assert_eq!(
+            arm.set_down_correction.is_some(),
+            k + 1 >= rig::MIN_LANDINGS,
+            "after {} landings",
+            k + 1
+        );
+    }
+    let learnt = arm.set_down_correction.unwrap();
+    for sq in [
+        shakmaty::Square::A1,
+        shakmaty::Square::H8,
+        shakmaty::Square::D5,
+    ] {
+        let lands = apply_affine(&miss, apply_affine(&learnt, centre(sq)));
+        let c = centre(sq);
+        assert!(
+            (lands[0] - c[0]).hypot(lands[1] - c[1]) < 0.01,
+            "{sq}: lands at {lands:?}"
+        );
+    }
+}
