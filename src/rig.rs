@@ -181,13 +181,6 @@ pub struct RobotArm {
     /// piece's offset from its square's centre (board frame, mm). The next
     /// script's grasps aim there; then it is forgotten (the pieces move).
     pub seen_offsets_mm: std::collections::HashMap<shakmaty::Square, [f64; 2]>,
-    /// Where the camera saw the robot's own pieces land against where it
-    /// aimed them, board frame, mm (the last [`MAX_LANDINGS`]).
-    pub landings: Vec<([f64; 2], [f64; 2])>,
-    /// The set-down correction learnt from them (affine, board frame, mm:
-    /// aim at `C(target)` to land on the target); `None` until enough
-    /// landings are known.
-    pub set_down_correction: Option<[f64; 6]>,
     /// The drawing's figures of the parts the clearance sweep models.
     pub body: BodyDrawing,
     /// The last move's smallest clearance per step that moves the arm
@@ -213,17 +206,9 @@ pub struct StepClearance {
     pub nearest: String,
 }
 
-/// A grasp's descent passing a believed piece closer than this gets the
-/// fingers opened less wide where that passes it wider, mm.
+/// A descent passing a believed piece closer than this gets another
+/// approach angle if one passes it wider, mm.
 pub const MIN_CLEARANCE_MM: f64 = 3.0;
-
-/// Landings a set-down correction is learnt from: at least, and the most
-/// kept (the latest).
-pub const MIN_LANDINGS: usize = 8;
-pub const MAX_LANDINGS: usize = 40;
-/// A learnt set-down correction moves no aim on the board by more than
-/// this, mm (beyond it something else is wrong: it is not used).
-pub const MAX_SET_DOWN_CORRECTION_MM: f64 = 4.0;
 
 /// The drawing's figures of segment 4, the palm and the fingers.
 pub fn robot_body(scene: &Scene) -> BodyDrawing {
@@ -260,8 +245,6 @@ impl RobotArm {
             interpreter,
             last_script: String::new(),
             seen_offsets_mm: Default::default(),
-            landings: Vec::new(),
-            set_down_correction: None,
             body: robot_body(scene),
             last_clearances: Vec::new(),
             last_replanned: Vec::new(),
@@ -531,54 +514,6 @@ impl RobotArm {
         margins
     }
 
-    /// The camera saw the piece the robot set down on `square` stand
-    /// `seen_offset_mm` from its centre (board frame): learn where to aim.
-    /// The correction is the affine map that undoes the affine part of the
-    /// misses (what the calibration got wrong); what is left is the arm's
-    /// repeatability.
-    pub fn note_landing(&mut self, square: shakmaty::Square, seen_offset_mm: [f64; 2]) {
-        if !seen_offset_mm.iter().all(|v| v.is_finite())
-            || seen_offset_mm[0].hypot(seen_offset_mm[1]) > MAX_AIM_OFFSET_MM
-        {
-            return;
-        }
-        let c = self.layout.board_point(planner::Place::Square(square));
-        let aimed = self
-            .set_down_correction
-            .map_or(c, |m| robot_cal::apply_affine(&m, c));
-        let landed = [c[0] + seen_offset_mm[0], c[1] + seen_offset_mm[1]];
-        self.landings.push((aimed, landed));
-        if self.landings.len() > MAX_LANDINGS {
-            self.landings.remove(0);
-        }
-        if self.landings.len() < MIN_LANDINGS {
-            return;
-        }
-        let (aimed, landed): (Vec<[f64; 2]>, Vec<[f64; 2]>) = self.landings.iter().copied().unzip();
-        // landed = M(aimed): aim at M⁻¹(target).
-        let Some(correction) = robot_cal::fit_affine_points(&aimed, &landed)
-            .and_then(|m| robot_cal::invert_affine(&m))
-        else {
-            return;
-        };
-        let side = 8.0 * self.layout.square_mm;
-        let small = [
-            [0.0, 0.0],
-            [side, 0.0],
-            [side, side],
-            [0.0, side],
-            [side / 2.0, side / 2.0],
-        ]
-        .iter()
-        .all(|p| {
-            let q = robot_cal::apply_affine(&correction, *p);
-            (q[0] - p[0]).hypot(q[1] - p[1]) <= MAX_SET_DOWN_CORRECTION_MM
-        });
-        if small {
-            self.set_down_correction = Some(correction);
-        }
-    }
-
     /// Books a move somebody else played on the board (the human's, seen by
     /// vision), so the graveyard slots it filled or emptied are known.
     pub fn note_other_move(&mut self, board: &Board, mv: &shakmaty::Move) {
@@ -595,14 +530,9 @@ impl RobotArm {
     ) -> Result<String, ArmError> {
         let cal = self.commands.calibration.clone();
         let seen = std::mem::take(&mut self.seen_offsets_mm);
-        let correction = self.set_down_correction;
-        let steps = planner::steps(
-            transfers,
-            &self.layout,
-            &|p| cal.robot_point(p),
-            &|sq| seen.get(&sq).copied(),
-            &|p| correction.map_or(p, |c| robot_cal::apply_affine(&c, p)),
-        );
+        let steps = planner::steps(transfers, &self.layout, &|p| cal.robot_point(p), &|sq| {
+            seen.get(&sq).copied()
+        });
         let mut script = self.commands.preamble();
         script.push_str(&self.commands.script(&steps)?);
         Ok(script)

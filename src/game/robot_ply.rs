@@ -67,13 +67,6 @@ impl Game {
         };
         let expected = Occupancy::from_board(after.board());
         let retries = self.verify(ply, &after, &expected);
-        // Where the camera sees the placed piece: the arm learns where to aim.
-        if let Some(sq) = placed_square(&reply, self.pos.turn()) {
-            let seen = self.lp.locate_pieces(after.board());
-            if let Some((_, off)) = seen.iter().find(|(s, _)| *s == sq) {
-                self.arm.note_landing(sq, *off);
-            }
-        }
         // Twin only, for the report: how far from its square's centre the piece stands.
         let placement = self.lp.table.extras().and_then(|x| {
             placed_square(&reply, self.pos.turn())

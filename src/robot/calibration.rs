@@ -575,12 +575,6 @@ pub fn fit_rigid(src: &[[f64; 2]], dst: &[[f64; 2]]) -> [f64; 6] {
 
 /// Least-squares affine map from `src` to `dst` (row-major 2×3).
 pub fn fit_affine(src: &[[f64; 2]; 4], dst: &[[f64; 2]; 4]) -> [f64; 6] {
-    fit_affine_points(src, dst).unwrap_or([1.0, 0.0, 0.0, 0.0, 1.0, 0.0])
-}
-
-/// Least-squares affine map from `src` to `dst` (row-major 2×3); `None`
-/// for points that do not span the plane.
-pub fn fit_affine_points(src: &[[f64; 2]], dst: &[[f64; 2]]) -> Option<[f64; 6]> {
     let mut ata = Matrix3::zeros();
     let mut atx = Vector3::zeros();
     let mut aty = Vector3::zeros();
@@ -590,32 +584,10 @@ pub fn fit_affine_points(src: &[[f64; 2]], dst: &[[f64; 2]]) -> Option<[f64; 6]>
         atx += a * d[0];
         aty += a * d[1];
     }
-    if src.len() < 3 || ata.determinant().abs() < 1e-9 {
-        return None;
-    }
-    let inv = ata.try_inverse()?;
+    let inv = ata.try_inverse().unwrap_or_else(Matrix3::identity);
     let x = inv * atx;
     let y = inv * aty;
-    let m = [x[0], x[1], x[2], y[0], y[1], y[2]];
-    m.iter().all(|v| v.is_finite()).then_some(m)
-}
-
-/// `m` applied to `p` (row-major 2×3 affine).
-pub fn apply_affine(m: &[f64; 6], p: [f64; 2]) -> [f64; 2] {
-    [
-        m[0] * p[0] + m[1] * p[1] + m[2],
-        m[3] * p[0] + m[4] * p[1] + m[5],
-    ]
-}
-
-/// The inverse of an affine map (`None` when it is singular).
-pub fn invert_affine(m: &[f64; 6]) -> Option<[f64; 6]> {
-    let det = m[0] * m[4] - m[1] * m[3];
-    if det.abs() < 1e-12 || !det.is_finite() {
-        return None;
-    }
-    let (a, b, d, e) = (m[4] / det, -m[1] / det, -m[3] / det, m[0] / det);
-    Some([a, b, -(a * m[2] + b * m[5]), d, e, -(d * m[2] + e * m[5])])
+    [x[0], x[1], x[2], y[0], y[1], y[2]]
 }
 
 #[cfg(test)]

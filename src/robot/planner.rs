@@ -419,14 +419,11 @@ pub fn step_purpose(t: &Transfer, k: usize) -> (String, bool) {
 /// table-fixed places go through the layout's table drawing. `seen` gives
 /// where the camera saw the piece standing on a square (its offset from
 /// the square's centre, board frame, mm), if it did: the grasp aims there.
-/// `set_down` maps a target square's centre (board frame, mm) to where to
-/// aim to set a piece down there (a correction learnt from the camera).
 pub fn steps(
     transfers: &[Transfer],
     layout: &Layout,
     robot_point: &dyn Fn([f64; 2]) -> [f64; 2],
     seen: &dyn Fn(Square) -> Option<[f64; 2]>,
-    set_down: &dyn Fn([f64; 2]) -> [f64; 2],
 ) -> Vec<Step> {
     let mut s = Vec::with_capacity(transfers.len() * 9 + 1);
     for t in transfers {
@@ -442,10 +439,7 @@ pub fn steps(
             },
             _ => layout.robot_point(t.from, robot_point),
         };
-        let to = match t.to {
-            Place::Square(_) => robot_point(set_down(layout.board_point(t.to))),
-            _ => layout.robot_point(t.to, robot_point),
-        };
+        let to = layout.robot_point(t.to, robot_point);
         let d = layout.diameter(t.role);
         s.push(Step::Open { diameter_mm: d });
         s.push(Step::Over {
