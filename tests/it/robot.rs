@@ -353,18 +353,14 @@ fn the_robot_checks_its_own_clearance_along_each_step() {
         );
     }
     assert!(improved >= 1, "no descent was given a wider way down");
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_marineblue"))
-        .args([
-            "plan",
-            "--fen",
-            "rnbqkbnr/pppppppp/8/8/8/8/PPPPPPPP/RNBQKBNR w KQkq - 0 1",
-            "--move",
-            "g1f3",
-            "--json",
-        ])
-        .current_dir(repo_path(""))
-        .output()
-        .unwrap();
+    let out = marineblue(&[
+        "plan",
+        "--fen",
+        "rnbqkbnr/pppppppp/8/8/8/8/PPPPPPPP/RNBQKBNR w KQkq - 0 1",
+        "--move",
+        "g1f3",
+        "--json",
+    ]);
     assert!(
         out.status.success(),
         "{}",
