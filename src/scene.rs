@@ -58,6 +58,26 @@ pub struct Scene {
     pub physics: Physics,
     #[serde(default)]
     pub randomization: Randomization,
+    /// Things standing on the table beside the board (a book, a phone):
+    /// fixed boxes the camera sees and the arm and hand could hit.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub objects: Vec<TableObject>,
+}
+
+/// A box standing on the table top.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TableObject {
+    /// What it is, for messages.
+    pub name: String,
+    /// Centre of its footprint, board frame, mm [x, y].
+    pub centre_mm: [f64; 2],
+    /// Length, width and height, mm.
+    pub size_mm: [f64; 3],
+    /// Turned about its vertical axis, degrees.
+    #[serde(default)]
+    pub rotation_deg: f64,
+    pub rgb: Rgb,
 }
 
 fn default_seed() -> u64 {
@@ -89,6 +109,10 @@ pub struct Board {
     pub table_rgb: Rgb,
     /// Half-size of the table top around the board centre, mm [x, y].
     pub table_half_size_mm: [f64; 2],
+    /// The floor past the table's edge, 750 mm below its top, where a
+    /// camera sees beyond the table (none: not drawn, black).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub floor_rgb: Option<Rgb>,
     /// Coulomb friction coefficient of the board surface.
     pub friction: f64,
 }
@@ -723,6 +747,7 @@ impl Scene {
         }
 
         self.validate_graveyard(&mut v);
+        self.validate_objects(&mut v);
         self.validate_arm(&mut v);
         self.validate_camera(&mut v);
 
@@ -791,6 +816,49 @@ impl Scene {
         v.range("randomization.lens_k1", r.lens_k1, -0.5, 0.5);
         v.range("randomization.blur_px", r.blur_px, 0.0, 5.0);
         v.problems
+    }
+
+    /// Boxes on the table: a real size, on the table, clear of the board
+    /// and the graveyards (the arm and the hand work there).
+    fn validate_objects(&self, v: &mut Validator) {
+        let b = &self.board;
+        let c = 4.0 * b.square_mm;
+        let t = b.table_half_size_mm;
+        let board_half = c + b.frame_width_mm;
+        let board_centre = [c + b.shift_mm[0], c + b.shift_mm[1]];
+        let (gmin, gmax) = crate::sim::world::graveyard_bounds(self);
+        for (i, o) in self.objects.iter().enumerate() {
+            let f = |field: &str| format!("objects[{i}].{field}");
+            for (k, x) in o.size_mm.iter().enumerate() {
+                v.range(&f(&format!("size_mm[{k}]")), *x, 1.0, 1000.0);
+            }
+            v.range(&f("rotation_deg"), o.rotation_deg, -360.0, 360.0);
+            // Half the footprint's diagonal: the box stays within it however turned.
+            let r = o.size_mm[0].hypot(o.size_mm[1]) / 2.0;
+            let [x, y] = o.centre_mm;
+            if (x - c).abs() + r > t[0] || (y - c).abs() + r > t[1] {
+                v.fail(
+                    &f("centre_mm"),
+                    format!("'{}' does not stand on the table", o.name),
+                );
+            }
+            // Its centre in the turned board's own axes.
+            let (dx, dy) = (x - board_centre[0], y - board_centre[1]);
+            let (sin, cos) = (-b.rotation_deg.to_radians()).sin_cos();
+            let (u, w) = (cos * dx - sin * dy, sin * dx + cos * dy);
+            let clear_of_board = u.abs().max(w.abs()) > board_half + r;
+            let clear_of_graveyards =
+                x + r < gmin[0] || x - r > gmax[0] || y + r < gmin[1] || y - r > gmax[1];
+            if !clear_of_board || !clear_of_graveyards {
+                v.fail(
+                    &f("centre_mm"),
+                    format!(
+                        "'{}' stands on the board or a graveyard, where pieces go",
+                        o.name
+                    ),
+                );
+            }
+        }
     }
 
     fn validate_graveyard(&self, v: &mut Validator) {
@@ -1386,6 +1454,37 @@ mod tests {
         ] {
             assert!(p.iter().any(|p| p.field == f), "{f}: {p:?}");
         }
+    }
+
+    #[test]
+    fn objects_on_the_board_or_off_the_table_are_refused() {
+        let mut s = Scene::default_scene();
+        let book = |centre_mm: [f64; 2], size_mm: [f64; 3]| TableObject {
+            name: "book".into(),
+            centre_mm,
+            size_mm,
+            rotation_deg: 10.0,
+            rgb: [20, 40, 100],
+        };
+        s.objects = vec![
+            book([-110.0, -70.0], [100.0, 70.0, 20.0]),
+            book([120.0, 10.0], [100.0, 70.0, 20.0]),
+            book([-60.0, 150.0], [40.0, 40.0, 20.0]),
+            book([2000.0, 0.0], [40.0, 40.0, 20.0]),
+            book([-110.0, -70.0], [0.0, 70.0, 20.0]),
+        ];
+        let p = s.validate();
+        let fields: Vec<&str> = p.iter().map(|p| p.field.as_str()).collect();
+        assert_eq!(
+            fields,
+            [
+                "objects[1].centre_mm",
+                "objects[2].centre_mm",
+                "objects[3].centre_mm",
+                "objects[4].size_mm[0]"
+            ],
+            "{p:?}"
+        );
     }
 
     #[test]

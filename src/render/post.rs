@@ -15,6 +15,8 @@ pub struct PostProcess {
     /// Normalised 1-D Gaussian kernel.
     kernel: Vec<f32>,
     scratch: Vec<u8>,
+    /// One row's sums of the blur.
+    row_acc: Vec<f32>,
 }
 
 impl PostProcess {
@@ -53,6 +55,7 @@ impl PostProcess {
             distortion,
             kernel,
             scratch: vec![0; w * h * 3],
+            row_acc: vec![0.0; w * 3],
             noise_table: noise_table(r.noise_sigma),
         }
     }
@@ -96,32 +99,70 @@ impl PostProcess {
         }
     }
 
+    /// Separable Gaussian blur, edges clamped. Each output is the kernel's
+    /// weighted sum in kernel order, so the inner loops run along whole rows
+    /// (vectorised) and give the same bytes as a pixel-by-pixel loop.
     fn blur(&mut self, rgb: &mut [u8]) {
         let (w, h) = (self.width, self.height);
-        let r = (self.kernel.len() / 2) as isize;
-        // Horizontal into scratch, vertical back into rgb.
-        for y in 0..h {
-            for x in 0..w {
-                for c in 0..3 {
-                    let mut acc = 0.0f32;
-                    for (k, wgt) in self.kernel.iter().enumerate() {
-                        let xx = (x as isize + k as isize - r).clamp(0, w as isize - 1) as usize;
-                        acc += wgt * rgb[(y * w + xx) * 3 + c] as f32;
+        let r = self.kernel.len() / 2;
+        let row_len = w * 3;
+        let acc = &mut self.row_acc;
+        // Horizontal into scratch.
+        for (src, dst) in rgb
+            .chunks_exact(row_len)
+            .zip(self.scratch.chunks_exact_mut(row_len))
+        {
+            if w <= 2 * r {
+                for x in 0..w {
+                    for c in 0..3 {
+                        let mut a = 0.0f32;
+                        for (k, wgt) in self.kernel.iter().enumerate() {
+                            let xx = (x + k).saturating_sub(r).min(w - 1);
+                            a += wgt * src[xx * 3 + c] as f32;
+                        }
+                        dst[x * 3 + c] = a.round() as u8;
                     }
-                    self.scratch[(y * w + x) * 3 + c] = acc.round() as u8;
+                }
+                continue;
+            }
+            // Interior: output i (x·3 + c, x in r..w−r) reads src[i + 3(k − r)].
+            let inner = (w - 2 * r) * 3;
+            acc[..inner].fill(0.0);
+            for (k, wgt) in self.kernel.iter().enumerate() {
+                for (a, v) in acc[..inner].iter_mut().zip(&src[k * 3..k * 3 + inner]) {
+                    *a += wgt * *v as f32;
+                }
+            }
+            for (d, a) in dst[r * 3..r * 3 + inner].iter_mut().zip(&acc[..inner]) {
+                *d = a.round() as u8;
+            }
+            // The r pixels at each end, clamped.
+            for x in (0..r).chain(w - r..w) {
+                for c in 0..3 {
+                    let mut a = 0.0f32;
+                    for (k, wgt) in self.kernel.iter().enumerate() {
+                        let xx = (x + k).saturating_sub(r).min(w - 1);
+                        a += wgt * src[xx * 3 + c] as f32;
+                    }
+                    dst[x * 3 + c] = a.round() as u8;
                 }
             }
         }
+        // Vertical back into rgb: whole rows at a time.
         for y in 0..h {
-            for x in 0..w {
-                for c in 0..3 {
-                    let mut acc = 0.0f32;
-                    for (k, wgt) in self.kernel.iter().enumerate() {
-                        let yy = (y as isize + k as isize - r).clamp(0, h as isize - 1) as usize;
-                        acc += wgt * self.scratch[(yy * w + x) * 3 + c] as f32;
-                    }
-                    rgb[(y * w + x) * 3 + c] = acc.round() as u8;
+            acc[..row_len].fill(0.0);
+            for (k, wgt) in self.kernel.iter().enumerate() {
+                let yy = (y + k).saturating_sub(r).min(h - 1);
+                let src = &self.scratch[yy * row_len..(yy + 1) * row_len];
+                for (a, v) in acc[..row_len].iter_mut().zip(src) {
+                    *a += wgt * *v as f32;
                 }
+            }
+            for (d, a) in rgb[y * row_len..(y + 1) * row_len]
+                .iter_mut()
+                .zip(&acc[..row_len])
+            {
+                *d = a.round() as u8;
             }
         }
     }
@@ -147,4 +188,56 @@ fn noise_table(sigma: f64) -> Vec<i16> {
         out.push((r * a.sin() * sigma).round().clamp(-255.0, 255.0) as i16);
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The blur pixel by pixel, each edge clamped: what `blur` must equal.
+    fn blur_by_pixel(kernel: &[f32], w: usize, h: usize, rgb: &[u8]) -> Vec<u8> {
+        let r = (kernel.len() / 2) as isize;
+        let at = |img: &[u8], x: isize, y: isize, c: usize| {
+            let (x, y) = (x.clamp(0, w as isize - 1), y.clamp(0, h as isize - 1));
+            img[(y as usize * w + x as usize) * 3 + c] as f32
+        };
+        let pass = |img: &[u8], horizontal: bool| -> Vec<u8> {
+            let mut out = vec![0u8; img.len()];
+            for y in 0..h as isize {
+                for x in 0..w as isize {
+                    for c in 0..3 {
+                        let mut a = 0.0f32;
+                        for (k, wgt) in kernel.iter().enumerate() {
+                            let d = k as isize - r;
+                            a += wgt
+                                * if horizontal {
+                                    at(img, x + d, y, c)
+                                } else {
+                                    at(img, x, y + d, c)
+                                };
+                        }
+                        out[(y as usize * w + x as usize) * 3 + c] = a.round() as u8;
+                    }
+                }
+            }
+            out
+        };
+        pass(&pass(rgb, true), false)
+    }
+
+    #[test]
+    fn the_row_blur_equals_the_pixel_blur() {
+        let r = Randomization {
+            blur_px: 0.8,
+            ..Randomization::default()
+        };
+        for (w, h) in [(37usize, 11usize), (5, 9)] {
+            let mut post = PostProcess::new(w as u32, h as u32, &r);
+            let img: Vec<u8> = (0..w * h * 3).map(|i| (i * 7919 % 251) as u8).collect();
+            let want = blur_by_pixel(&post.kernel, w, h, &img);
+            let mut got = img.clone();
+            post.blur(&mut got);
+            assert_eq!(got, want, "{w}×{h}");
+        }
+    }
 }

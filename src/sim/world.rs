@@ -10,7 +10,7 @@ use super::arm::SimArm;
 use super::clock::SimClock;
 use super::frames::{self, m};
 use super::hand::{HandJob, SimHand};
-use crate::scene::{Rgb, Scene};
+use crate::scene::{Rgb, Scene, TableObject};
 
 /// Tilt beyond which a piece counts as knocked over, degrees.
 pub const KNOCKED_OVER_DEG: f64 = 10.0;
@@ -117,6 +117,15 @@ impl World {
             )),
             ColliderBuilder::cuboid(m(t[0]), m(t[1]), m(5.0)).friction(b.friction as f32),
         );
+        // Things standing on the table: fixed boxes.
+        for o in &scene.objects {
+            let [x, y, z] = o.size_mm;
+            physics.insert(
+                RigidBodyBuilder::fixed().pose(table_object_pose(scene, o)),
+                ColliderBuilder::cuboid(m(x / 2.0), m(y / 2.0), m(z / 2.0))
+                    .friction(b.friction as f32),
+            );
+        }
         // The graveyard area is level with the board top: a thin fixed mat.
         let (gmin, gmax) = graveyard_bounds(scene);
         physics.insert(
@@ -526,6 +535,20 @@ impl World {
         let centre =
             frames::nominal_from_physical_board(s) * nalgebra::Point2::new(c_board, c_board);
         let t = b.table_half_size_mm;
+        if let Some(rgb) = b.floor_rgb {
+            // Far below and wide enough to fill any view past the table.
+            out.push(Visual {
+                shape: VisualShape::Cuboid {
+                    half: Vector::new(m(20_000.0), m(20_000.0), m(0.5)),
+                },
+                pose: Pose::from_translation(Vector::new(
+                    m(c_board),
+                    m(c_board),
+                    -m(b.thickness_mm + FLOOR_BELOW_TABLE_MM),
+                )),
+                rgb,
+            });
+        }
         out.push(Visual {
             shape: VisualShape::Cuboid {
                 half: Vector::new(m(t[0]), m(t[1]), m(0.5)),
@@ -537,6 +560,16 @@ impl World {
             )),
             rgb: b.table_rgb,
         });
+        for o in &s.objects {
+            let [x, y, z] = o.size_mm;
+            out.push(Visual {
+                shape: VisualShape::Cuboid {
+                    half: Vector::new(m(x / 2.0), m(y / 2.0), m(z / 2.0)),
+                },
+                pose: table_object_pose(s, o),
+                rgb: o.rgb,
+            });
+        }
         // The graveyard mat is level with the board in the table's colour: the
         // camera sees it as table, so it is not drawn (no overdraw).
         let half = c_board + b.frame_width_mm;
@@ -665,6 +698,22 @@ fn spawn_piece(
 }
 
 /// Bounding box of graveyard slots and reserve queens, with a margin, mm.
+/// How far the floor lies below the table top, mm (a table's height).
+pub const FLOOR_BELOW_TABLE_MM: f64 = 750.0;
+
+/// Where a box on the table stands: its centre, world frame.
+fn table_object_pose(scene: &Scene, o: &TableObject) -> Pose {
+    let top = -scene.board.thickness_mm;
+    Pose::from_parts(
+        Vector::new(
+            m(o.centre_mm[0]),
+            m(o.centre_mm[1]),
+            m(top + o.size_mm[2] / 2.0),
+        ),
+        Rotation::from_rotation_z(o.rotation_deg.to_radians() as f32),
+    )
+}
+
 pub fn graveyard_bounds(scene: &Scene) -> ([f64; 2], [f64; 2]) {
     let mut lo = [f64::MAX; 2];
     let mut hi = [f64::MIN; 2];

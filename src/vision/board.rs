@@ -4,6 +4,14 @@
 //! corners (so rotation and perspective are handled), and reads every
 //! square's occupancy from centre-weighted piece-pixel counts.
 //!
+//! The paper's search holds only while the board's frame is the darkest
+//! thing at the image's extremities. Every quadrilateral it finds must show
+//! the checker pattern inside; where it does not (a camera that sees past
+//! the table to a dark floor, a dark book beside the board), the frame is
+//! found by its shape: each connected region of dark pixels on a coarse
+//! grid is a candidate, the paper's search runs inside each, and the one
+//! whose squares show the checker pattern best is the board.
+//!
 //! Board coordinates here are in **squares**: the playing area spans 0..8 on
 //! both axes (a1 at the origin corner), the frame's outer edge lies at
 //! −f and 8+f with f = frame width / square size.
@@ -82,12 +90,335 @@ pub enum BoardError {
     NoFrame { min: usize },
     #[error("the frame's corners do not form a plausible board (sides {sides:?} px)")]
     Implausible { sides: [f64; 4] },
+    #[error(
+        "no dark region of the frame shows the board's checker pattern inside (best score {score:.2}, {MIN_CHECKER_SCORE} needed): something covers the board, or the colours need calibrating"
+    )]
+    NoChecker { score: f64 },
 }
 
 /// Buffers reused from frame to frame by [`find_corners`].
 #[derive(Debug, Clone, Default)]
 pub struct Scratch {
     edge_points: Vec<Point2<f64>>,
+    /// Region label of each coarse-grid cell (0: not dark).
+    labels: Vec<u32>,
+    stack: Vec<usize>,
+    /// The corners the shape search found last: the next frame looks
+    /// there first (camera and board stand still).
+    last_by_shape: Option<ImageCorners>,
+}
+
+/// Least [`checker_score`] of a board: well under a clear board's (≈ 0.9),
+/// well over anything else dark (≈ 0), and met with an arm or a hand over
+/// half the squares.
+pub const MIN_CHECKER_SCORE: f64 = 0.3;
+
+/// Finds the frame's outer corners: the paper's search over the whole
+/// image where what it finds shows the checker pattern inside, else the
+/// best of the dark regions by shape ([`corners_by_shape`]). Once found by
+/// shape, the next frame is searched first where the board was.
+///
+/// `frame_ratio` is the frame's width in squares.
+///
+/// # Errors
+/// No frame, a quadrilateral with wildly unequal sides, or no dark region
+/// with the checker pattern inside.
+pub fn find_corners<C: PixelClasses>(
+    mut map: C,
+    frame_ratio: f64,
+    scratch: &mut Scratch,
+) -> Result<ImageCorners, BoardError> {
+    // Where the last frame's board was found by its shape, look there first.
+    if let Some(last) = scratch.last_by_shape {
+        if let Some((corners, score)) = corners_within(&mut map, &last, frame_ratio, scratch) {
+            if score >= MIN_CHECKER_SCORE {
+                return Ok(corners);
+            }
+        }
+    }
+    let fast = extreme_corners(&mut map, scratch);
+    let fast_score = match &fast {
+        Ok(corners) => {
+            let score = checker_score(&mut map, corners, frame_ratio);
+            if score >= MIN_CHECKER_SCORE {
+                return fast;
+            }
+            Some(score)
+        }
+        Err(_) => None,
+    };
+    let found = corners_by_shape(&mut map, frame_ratio, scratch);
+    if let Some((corners, score)) = found {
+        if score >= MIN_CHECKER_SCORE {
+            scratch.last_by_shape = Some(corners);
+        }
+    }
+    match found {
+        Some((corners, score)) if score >= MIN_CHECKER_SCORE => Ok(corners),
+        best => match (fast, fast_score) {
+            (Err(e), _) if best.is_none() => Err(e),
+            (_, score) => Err(BoardError::NoChecker {
+                score: best
+                    .map(|b| b.1)
+                    .into_iter()
+                    .chain(score)
+                    .fold(0.0, f64::max),
+            }),
+        },
+    }
+}
+
+/// How plainly the quadrilateral `corners` (the frame's outer corners,
+/// clockwise from top-left) holds a board: four points near the corners of
+/// each of its 64 squares and 64 points along the middle of the frame,
+/// each the class the board shows there or not. (Agreeing − disagreeing) /
+/// all points, for the parity that fits better (either corner may be a1),
+/// so 1 is a clear board, 0 a dark region of no pattern; pieces, a hand
+/// or an arm over a point neither agree nor disagree.
+pub fn checker_score<C: PixelClasses>(
+    map: &mut C,
+    corners: &ImageCorners,
+    frame_ratio: f64,
+) -> f64 {
+    let Some(h) = board_homography(corners, Orientation { a1_corner: 0 }, frame_ratio) else {
+        return 0.0;
+    };
+    let (w, hgt) = (map.width() as f64, map.height() as f64);
+    let (light, dark) = (Class::LightSquare as u8, Class::DarkSquare as u8);
+    let mut class_at = |p: [f64; 2]| -> Option<u8> {
+        let [x, y] = h.apply(p);
+        (x >= 0.0 && y >= 0.0 && x < w && y < hgt).then(|| map.class_u8(x as usize, y as usize))
+    };
+    // Votes for "square (0, 0) is dark" and against.
+    let (mut even_dark, mut odd_dark, mut points) = (0i32, 0i32, 0i32);
+    for rank in 0..8 {
+        for file in 0..8 {
+            let even = (file + rank) % 2 == 0;
+            for (dx, dy) in [(0.15, 0.15), (0.85, 0.15), (0.15, 0.85), (0.85, 0.85)] {
+                points += 1;
+                let vote = match class_at([file as f64 + dx, rank as f64 + dy]) {
+                    Some(c) if c == dark => 1,
+                    Some(c) if c == light => -1,
+                    _ => 0,
+                };
+                if even {
+                    even_dark += vote;
+                    odd_dark -= vote;
+                } else {
+                    even_dark -= vote;
+                    odd_dark += vote;
+                }
+            }
+        }
+    }
+    let mut frame = 0i32;
+    let mid = -frame_ratio / 2.0;
+    for k in 0..16 {
+        let s = (k as f64 + 0.5) / 2.0;
+        for p in [[s, mid], [s, 8.0 - mid], [mid, s], [8.0 - mid, s]] {
+            points += 1;
+            frame += match class_at(p) {
+                Some(c) if c == dark => 1,
+                Some(c) if c == light => -1,
+                _ => 0,
+            };
+        }
+    }
+    (even_dark.max(odd_dark) + frame) as f64 / points as f64
+}
+
+/// Pixels per coarse-grid cell of [`corners_by_shape`]: a frame 10 pixels
+/// wide still joins up.
+const SHAPE_GRID_PX: usize = 4;
+
+/// The frame found by its shape: the connected regions of dark-square
+/// cells on a coarse grid (8-connected), the largest first; in each
+/// region's neighbourhood the paper's search ([`extreme_corners`]) finds
+/// its corners, and the region whose corners frame the best checker
+/// pattern wins. `None` when no region gives plausible corners.
+fn corners_by_shape<C: PixelClasses>(
+    map: &mut C,
+    frame_ratio: f64,
+    scratch: &mut Scratch,
+) -> Option<(ImageCorners, f64)> {
+    const G: usize = SHAPE_GRID_PX;
+    let (w, h) = (map.width(), map.height());
+    let (gw, gh) = (w / G, h / G);
+    let dark = Class::DarkSquare as u8;
+    let labels = &mut scratch.labels;
+    labels.clear();
+    labels.extend((0..gw * gh).map(|i| {
+        let (gx, gy) = (i % gw, i / gw);
+        u32::from(map.class_u8_once(gx * G + G / 2, gy * G + G / 2) == dark)
+    }));
+    // Each region: its cells' count and extreme cells along the image
+    // diagonals (the paper's keys: x + y, y − x, −(x + y), x − y).
+    struct Region {
+        cells: usize,
+        extremes: [(i64, usize, usize); 4],
+    }
+    let mut regions: Vec<Region> = Vec::new();
+    let keys: [fn(i64, i64) -> i64; 4] = CORNER_SCANS.map(|c| c.key);
+    for start in 0..labels.len() {
+        if labels[start] != 1 {
+            continue;
+        }
+        let id = regions.len() as u32 + 2;
+        labels[start] = id;
+        scratch.stack.clear();
+        scratch.stack.push(start);
+        let mut region = Region {
+            cells: 0,
+            extremes: [(i64::MAX, 0, 0); 4],
+        };
+        while let Some(i) = scratch.stack.pop() {
+            let (gx, gy) = (i % gw, i / gw);
+            region.cells += 1;
+            for (k, key) in keys.iter().enumerate() {
+                let v = key(gx as i64, gy as i64);
+                if v < region.extremes[k].0 {
+                    region.extremes[k] = (v, gx, gy);
+                }
+            }
+            for (dx, dy) in [
+                (-1, -1),
+                (0, -1),
+                (1, -1),
+                (-1, 0),
+                (1, 0),
+                (-1, 1),
+                (0, 1),
+                (1, 1),
+            ] {
+                let (nx, ny) = (gx as i64 + dx, gy as i64 + dy);
+                if nx < 0 || ny < 0 || nx >= gw as i64 || ny >= gh as i64 {
+                    continue;
+                }
+                let j = ny as usize * gw + nx as usize;
+                if labels[j] == 1 {
+                    labels[j] = id;
+                    scratch.stack.push(j);
+                }
+            }
+        }
+        regions.push(region);
+    }
+    // A board's frame alone is ≈ 4 × 40 cells at 160 pixels a side.
+    regions.retain(|r| r.cells >= 40);
+    regions.sort_by_key(|r| std::cmp::Reverse(r.cells));
+    let rough: Vec<[Point2<f64>; 4]> = regions
+        .iter()
+        .take(8)
+        .map(|r| {
+            r.extremes
+                .map(|(_, gx, gy)| Point2::new((gx * G + G / 2) as f64, (gy * G + G / 2) as f64))
+        })
+        .collect();
+    let mut best: Option<(ImageCorners, f64)> = None;
+    for outline in &rough {
+        let Some((corners, score)) = corners_within(map, outline, frame_ratio, scratch) else {
+            continue;
+        };
+        if best.is_none_or(|b| score > b.1) {
+            best = Some((corners, score));
+        }
+    }
+    best
+}
+
+/// The paper's search inside a quadrilateral `outline` (a dark region's
+/// extreme points), widened by two grid cells all round (the cells'
+/// centres lie up to a cell inside the region's edge): the corners found
+/// and their [`checker_score`].
+fn corners_within<C: PixelClasses>(
+    map: &mut C,
+    outline: &[Point2<f64>; 4],
+    frame_ratio: f64,
+    scratch: &mut Scratch,
+) -> Option<(ImageCorners, f64)> {
+    let centre = outline
+        .iter()
+        .fold(nalgebra::Vector2::zeros(), |a, p| a + p.coords)
+        / 4.0;
+    let widen = (2 * SHAPE_GRID_PX) as f64 * std::f64::consts::SQRT_2;
+    let around = outline.map(|p| {
+        let out = p.coords - centre;
+        Point2::from(p.coords + out / out.norm().max(1.0) * widen)
+    });
+    let mut inside = Masked {
+        inner: &mut *map,
+        quad: around,
+    };
+    let corners = extreme_corners(&mut inside, scratch).ok()?;
+    Some((corners, checker_score(map, &corners, frame_ratio)))
+}
+
+/// Pixel classes seen through a convex quadrilateral: everything outside it
+/// is *other*.
+struct Masked<'m, C> {
+    inner: &'m mut C,
+    /// Corners in order around it.
+    quad: [Point2<f64>; 4],
+}
+
+impl<C> Masked<'_, C> {
+    /// The pixels of row `y` whose centres lie inside the quadrilateral.
+    fn row_span(&self, y: usize) -> Option<(usize, usize)> {
+        let yc = y as f64 + 0.5;
+        let (mut lo, mut hi) = (f64::MAX, f64::MIN);
+        for k in 0..4 {
+            let (a, b) = (self.quad[k], self.quad[(k + 1) % 4]);
+            if (a.y <= yc) != (b.y <= yc) {
+                let x = a.x + (yc - a.y) / (b.y - a.y) * (b.x - a.x);
+                lo = lo.min(x);
+                hi = hi.max(x);
+            }
+        }
+        if lo > hi {
+            return None;
+        }
+        let first = (lo - 0.5).ceil().max(0.0);
+        let last = (hi - 0.5).floor();
+        (last >= first).then_some((first as usize, last as usize))
+    }
+}
+
+impl<C: PixelClasses> PixelClasses for Masked<'_, C> {
+    fn width(&self) -> usize {
+        self.inner.width()
+    }
+    fn height(&self) -> usize {
+        self.inner.height()
+    }
+    #[inline]
+    fn class_u8(&mut self, x: usize, y: usize) -> u8 {
+        match self.row_span(y) {
+            Some((a, b)) if (a..=b).contains(&x) => self.inner.class_u8(x, y),
+            _ => Class::Other as u8,
+        }
+    }
+    #[inline]
+    fn class_u8_once(&mut self, x: usize, y: usize) -> u8 {
+        match self.row_span(y) {
+            Some((a, b)) if (a..=b).contains(&x) => self.inner.class_u8_once(x, y),
+            _ => Class::Other as u8,
+        }
+    }
+    fn find_in_row(
+        &mut self,
+        y: usize,
+        x0: usize,
+        x1: usize,
+        backwards: bool,
+        class: u8,
+    ) -> Option<usize> {
+        let (a, b) = self.row_span(y)?;
+        let (x0, x1) = (x0.max(a), x1.min(b));
+        if x0 > x1 {
+            return None;
+        }
+        self.inner.find_in_row(y, x0, x1, backwards, class)
+    }
 }
 
 /// How the extreme solid pixel of one image corner is searched: its key
@@ -124,7 +455,8 @@ const CORNER_SCANS: [CornerScan; 4] = [
     },
 ];
 
-/// Finds the frame's outer corners in a class map.
+/// The paper's search for the frame's outer corners in a class map (the
+/// fast path of [`find_corners`], which checks what it finds).
 ///
 /// A pixel counts when it and most of its 5×5 neighbourhood are dark-square
 /// class (specks of noise do not). The corners are the extreme such pixels
@@ -133,11 +465,11 @@ const CORNER_SCANS: [CornerScan; 4] = [
 ///
 /// # Errors
 /// No frame, or a quadrilateral with wildly unequal sides.
-pub fn find_corners<C: PixelClasses>(
-    mut map: C,
+pub fn extreme_corners<C: PixelClasses>(
+    map: &mut C,
     scratch: &mut Scratch,
 ) -> Result<ImageCorners, BoardError> {
-    let Scratch { edge_points: pts } = scratch;
+    let pts = &mut scratch.edge_points;
     let (w, h) = (map.width(), map.height());
     let dark = Class::DarkSquare as u8;
     // Is there a frame at all? Dark pixels on every eighth pixel of every
@@ -236,10 +568,10 @@ pub fn find_corners<C: PixelClasses>(
             .map(|c| c.0)
     };
     let bounds = [
-        bound(&mut map, &CORNER_SCANS[0].key),
-        bound(&mut map, &CORNER_SCANS[1].key),
-        bound(&mut map, &CORNER_SCANS[2].key),
-        bound(&mut map, &CORNER_SCANS[3].key),
+        bound(map, &CORNER_SCANS[0].key),
+        bound(map, &CORNER_SCANS[1].key),
+        bound(map, &CORNER_SCANS[2].key),
+        bound(map, &CORNER_SCANS[3].key),
     ];
     let mut scan = |c: &CornerScan, bound: Option<i64>| -> Option<(usize, usize)> {
         let mut best: Option<(i64, usize, usize)> = None;
@@ -266,7 +598,7 @@ pub fn find_corners<C: PixelClasses>(
                 break;
             }
             if let Some(x) = first_solid(
-                &mut map,
+                map,
                 y as usize,
                 x0 as usize,
                 x1 as usize,
@@ -319,7 +651,7 @@ pub fn find_corners<C: PixelClasses>(
                 if px >= w || py >= h {
                     continue;
                 }
-                if block_solid(&mut map, px, py, dark) {
+                if block_solid(map, px, py, dark) {
                     // The first "solid" pixel centre lies 1.5 px inside the edge
                     // (its 5×5 block needs four dark rows).
                     found = Some(Point2::new(px as f64 + 0.5, py as f64 + 0.5) + n * 1.5);
@@ -607,6 +939,7 @@ pub fn occupancy<C: PixelClasses>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::vision::classify::ClassMap;
 
     #[test]
     fn homography_maps_its_four_points() {
@@ -627,6 +960,80 @@ mod tests {
             let p = h.apply([src[i].x, src[i].y]);
             assert!((p[0] - dst[i].x).abs() < 1e-9 && (p[1] - dst[i].y).abs() < 1e-9);
         }
+    }
+
+    /// A class map of a board (frame 12 px, squares 24 px, its outer
+    /// corner at `origin`) on a table, with dark-square pixels in `dark`
+    /// rectangles (x0, y0, x1, y1) besides.
+    fn board_map(origin: (usize, usize), dark: &[(usize, usize, usize, usize)]) -> ClassMap {
+        let (w, h) = (640usize, 480usize);
+        let (frame, square) = (12usize, 24usize);
+        let side = 2 * frame + 8 * square;
+        let mut classes = vec![Class::Other as u8; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let c = &mut classes[y * w + x];
+                if dark
+                    .iter()
+                    .any(|r| x >= r.0 && x < r.2 && y >= r.1 && y < r.3)
+                {
+                    *c = Class::DarkSquare as u8;
+                }
+                let (Some(u), Some(v)) = (x.checked_sub(origin.0), y.checked_sub(origin.1)) else {
+                    continue;
+                };
+                if u >= side || v >= side {
+                    continue;
+                }
+                *c = if u < frame || v < frame || u >= side - frame || v >= side - frame {
+                    Class::DarkSquare as u8
+                } else if ((u - frame) / square + (v - frame) / square) % 2 == 0 {
+                    Class::LightSquare as u8
+                } else {
+                    Class::DarkSquare as u8
+                };
+            }
+        }
+        ClassMap {
+            width: w as u32,
+            height: h as u32,
+            classes,
+        }
+    }
+
+    #[test]
+    fn the_frame_is_found_by_its_shape_among_dark_things() {
+        let origin = (210, 130);
+        let side = 24.0 * 8.0 + 24.0;
+        let want = [(0.0, 0.0), (side, 0.0), (side, side), (0.0, side)]
+            .map(|(x, y)| Point2::new(origin.0 as f64 + x, origin.1 as f64 + y));
+        let ratio = 0.5;
+        // Alone on the table, the paper's search finds it.
+        let alone = board_map(origin, &[]);
+        let fast = extreme_corners(&mut &alone, &mut Scratch::default()).unwrap();
+        assert!(checker_score(&mut &alone, &fast, ratio) > 0.9);
+        // A dark floor past the table's left and right edges and a dark
+        // book beside the board: the image's extreme dark pixels are theirs.
+        let cluttered = board_map(
+            origin,
+            &[(0, 0, 60, 480), (580, 0, 640, 480), (90, 370, 180, 440)],
+        );
+        let paper = extreme_corners(&mut &cluttered, &mut Scratch::default());
+        let fooled = match &paper {
+            Ok(corners) => checker_score(&mut &cluttered, corners, ratio) < MIN_CHECKER_SCORE,
+            Err(_) => true,
+        };
+        assert!(fooled, "the paper's search is not fooled: {paper:?}");
+        let found = find_corners(&cluttered, ratio, &mut Scratch::default()).unwrap();
+        for (f, w) in found.iter().zip(&want) {
+            assert!((f - w).norm() < 1.5, "corner {f:?}, want {w:?}");
+        }
+        // Only dark things, no board: no checker pattern.
+        let no_board = board_map((700, 700), &[(0, 0, 60, 480), (200, 100, 400, 300)]);
+        assert!(matches!(
+            find_corners(&no_board, ratio, &mut Scratch::default()),
+            Err(BoardError::NoChecker { .. } | BoardError::Implausible { .. })
+        ));
     }
 
     #[test]

@@ -415,9 +415,11 @@ pub fn calibrate(
     settings: CalibrationSettings,
 ) -> Result<VisionCalibration, CalibrationError> {
     let (w, h) = img.dimensions();
-    // 1. Light/dark squares by brightness in the middle of the frame.
+    // 1. Light/dark squares by brightness in the middle quarter of the
+    // frame (the start position's empty ranks; all board as long as the
+    // board spans more than a third of the view).
     let mut hist = [0u64; 256];
-    let (x0, x1, y0, y1) = (w * 3 / 10, w * 7 / 10, h * 3 / 10, h * 7 / 10);
+    let (x0, x1, y0, y1) = (w * 3 / 8, w * 5 / 8, h * 3 / 8, h * 5 / 8);
     for y in y0..y1 {
         for x in x0..x1 {
             let p = img.get_pixel(x, y).0;
@@ -452,7 +454,7 @@ pub fn calibrate(
         classes: Vec::new(),
     };
     boot_classifier.classify_into(img.as_raw(), &mut map.classes);
-    let corners = board::find_corners(&map, &mut board::Scratch::default())?;
+    let corners = board::find_corners(&map, settings.frame_ratio, &mut board::Scratch::default())?;
     let (a1_corner, hm) = orient(img, &corners, layout, settings.frame_ratio)?;
 
     // 3. Samples and domains; *other* from the ring just outside the frame.
@@ -514,7 +516,7 @@ pub fn calibrate_from_clicks(
         classes: Vec::new(),
     };
     classifier.classify_into(img.as_raw(), &mut map.classes);
-    let corners = board::find_corners(&map, &mut board::Scratch::default()).map_err(|e| {
+    let corners = board::find_corners(&map, settings.frame_ratio, &mut board::Scratch::default()).map_err(|e| {
         CalibrationError::Frame(format!(
             "{e} with the clicked colours: the board's dark frame is found as dark-square pixels, so click on the frame as dark-square too"
         ))

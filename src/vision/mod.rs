@@ -134,7 +134,11 @@ impl Vision {
     pub fn analyse(&mut self, frame: &RgbImage) -> Result<Reading, VisionError> {
         let (w, h) = self.check_size(frame)?;
         let mut classes = lazy_classes(frame, (w, h), &self.classifier, &mut self.map);
-        let corners = board::find_corners(&mut classes, &mut self.scratch)?;
+        let corners = board::find_corners(
+            &mut classes,
+            self.calibration.frame_ratio,
+            &mut self.scratch,
+        )?;
         let homography = homography(&self.calibration, &corners)?;
         let (occupancy, evidence) = board::occupancy(
             &mut classes,
@@ -173,7 +177,11 @@ impl Vision {
             return Ok(Vec::new());
         };
         let mut classes = lazy_classes(frame, (w, h), &self.classifier, &mut self.map);
-        let corners = board::find_corners(&mut classes, &mut self.scratch)?;
+        let corners = board::find_corners(
+            &mut classes,
+            self.calibration.frame_ratio,
+            &mut self.scratch,
+        )?;
         let homography = homography(&self.calibration, &corners)?;
         Ok(parallax.locate(&mut &mut classes, &homography, board))
     }

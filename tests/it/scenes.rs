@@ -40,6 +40,15 @@ fn variants_differ_from_the_default_where_they_say() {
     let dim = Scene::load(&repo_path("scenes/dim.toml")).unwrap();
     assert!(dim.lights.intensity < base.lights.intensity);
     assert_eq!(dim.arm, base.arm);
+    let high = Scene::load(&repo_path("scenes/high-camera.toml")).unwrap();
+    assert!(high.camera.position_mm[2] > base.camera.position_mm[2]);
+    assert!(high.board.floor_rgb.is_some() && !high.objects.is_empty());
+    assert!(base.board.floor_rgb.is_none() && base.objects.is_empty());
+    let wooden = Scene::load(&repo_path("scenes/wooden-set.toml")).unwrap();
+    assert_ne!(wooden.board.light_square_rgb, base.board.light_square_rgb);
+    assert_ne!(wooden.pieces.dark_rgb, base.pieces.dark_rgb);
+    let side = Scene::load(&repo_path("scenes/side-light.toml")).unwrap();
+    assert!(side.lights.direction[2].abs() < side.lights.direction[0].abs());
 }
 
 /// The robustness matrix: every shipped scene, seeds 1 and 2, one full game

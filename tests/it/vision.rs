@@ -70,6 +70,63 @@ fn unseen_positions_read_exactly_in_every_scene() {
     }
 }
 
+/// A camera 1.6 m up sees past the table to a dark carpet, and a dark book
+/// lies beside the board: the paper's corner search is fooled, the frame
+/// is found by its shape, and the squares land where the camera model says.
+#[test]
+fn the_board_is_found_by_its_shape_when_the_camera_sees_past_the_table() {
+    let mut scene = Scene::load(&repo_path("scenes/high-camera.toml")).unwrap();
+    // The camera exactly where the scene puts it: the truth to measure by.
+    scene.randomization.camera_jitter_mm = 0.0;
+    scene.randomization.camera_jitter_deg = 0.0;
+    let Some(cal) = calibrated(&scene) else {
+        return;
+    };
+    let ratio = cal.frame_ratio;
+    let mut vision = Vision::new(cal);
+    let model = marineblue::render::CameraModel::new(&scene.camera, [0.0; 3], [0.0; 3]);
+    for k in 0..3u64 {
+        let pos = random_position(2000 + k, 10 + 12 * k as usize);
+        let frame = rig::frame_of(&scene, pos.board(), 5 + k).unwrap();
+        let paper = board::extreme_corners(&mut vision.class_map(&frame), &mut Default::default());
+        let fooled = match &paper {
+            Ok(c) => {
+                board::checker_score(&mut vision.class_map(&frame), c, ratio)
+                    < board::MIN_CHECKER_SCORE
+            }
+            Err(_) => true,
+        };
+        assert!(
+            fooled,
+            "position {k}: the paper's search alone found {paper:?}"
+        );
+        let reading = vision
+            .analyse(&frame)
+            .unwrap_or_else(|e| panic!("position {k}: {e}"));
+        assert_eq!(
+            reading.occupancy.field(),
+            Occupancy::from_board(pos.board()).field(),
+            "position {k}"
+        );
+        let mut worst: f64 = 0.0;
+        for f in 0..8u8 {
+            for r in 0..8u8 {
+                let c = marineblue::sim::frames::square_center_mm(&scene, f, r);
+                let want = model.project([c[0], c[1], 0.0]).unwrap();
+                let got = reading.homography.apply([f as f64 + 0.5, r as f64 + 0.5]);
+                worst = worst.max((got[0] - want[0]).hypot(got[1] - want[1]));
+            }
+        }
+        eprintln!("position {k}: worst square centre {worst:.2} px");
+        // The default scene's camera, 1 m up, reads them to 0.82 px: the
+        // edge refinement's own error, not the search's.
+        assert!(
+            worst < 1.5,
+            "position {k}: a square centre {worst:.2} px off"
+        );
+    }
+}
+
 #[test]
 fn light_on_light_and_dark_on_dark() {
     let scene = default_scene();
@@ -377,7 +434,7 @@ fn real_frame_board_found_by_its_corners() {
         [("files a-d", |f, _| f < 4), ("ranks 5-8", |_, r| r >= 4)];
     for (name, train) in halves {
         let (map, threshold) = classified(&img, &known, &layout, train);
-        let corners = board::find_corners(&map, &mut board::Scratch::default())
+        let corners = board::find_corners(&map, ratio, &mut board::Scratch::default())
             .unwrap_or_else(|e| panic!("trained on {name}: no board found: {e}"));
         let (lo, hi) = (f64::from(margin), f64::from(side - margin));
         for (c, t) in corners.iter().zip([[lo, lo], [hi, lo], [hi, hi], [lo, hi]]) {
