@@ -88,6 +88,9 @@ pub struct Game {
     faults: Vec<Fault>,
     placement_errors: Vec<f64>,
     vision_mismatches: usize,
+    /// What the camera saw when a robot move's corrections gave up: the
+    /// person is asked to restore the board before their move.
+    board_to_restore: Option<crate::vision::board::Occupancy>,
     /// Safety pauses, and those the twin measured as false alarms.
     safety_pauses: usize,
     false_safety_pauses: usize,
@@ -185,6 +188,7 @@ impl Game {
             faults: Vec::new(),
             placement_errors: Vec::new(),
             vision_mismatches: 0,
+            board_to_restore: None,
             safety_pauses: 0,
             false_safety_pauses: 0,
             termination: None,

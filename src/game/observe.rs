@@ -24,7 +24,7 @@ pub const PATIENCE_S: f64 = 60.0;
 pub const PROMOTION_TIMEOUT_S: f64 = 30.0;
 
 /// Frames between vision readings while waiting for the board to settle, seconds of sim time.
-const READ_INTERVAL_S: f64 = 0.2;
+pub(super) const READ_INTERVAL_S: f64 = 0.2;
 /// Longest the loop waits for a stable, unoccluded reading, seconds of sim time.
 const READ_TIMEOUT_S: f64 = 20.0;
 
@@ -153,6 +153,11 @@ impl Game {
             .last()
             .filter(|r| r.by == "robot")
             .map(|r| r.san.clone());
+        if let Some(seen) = self.board_to_restore.take() {
+            if !self.restore_board(ply, &seen) {
+                return None;
+            }
+        }
         self.lp.table.your_turn(robot_played.as_deref());
         let t0 = self.lp.table.now_s();
         let mut reminded = t0;

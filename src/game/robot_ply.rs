@@ -66,7 +66,22 @@ impl Game {
             p
         };
         let expected = Occupancy::from_board(after.board());
-        let retries = self.verify(ply, &after, &expected);
+        // What the move captured went to the graveyard slot last filled
+        // with the other colour.
+        let victim = reply
+            .is_capture()
+            .then(|| {
+                let robot = self.pos.turn();
+                self.arm
+                    .graves
+                    .pieces
+                    .iter()
+                    .rev()
+                    .find(|(p, _)| p.color != robot)
+                    .copied()
+            })
+            .flatten();
+        let retries = self.verify(ply, &after, &expected, victim);
         // Twin only, for the report: how far from its square's centre the piece stands.
         let placement = self.lp.table.extras().and_then(|x| {
             placed_square(&reply, self.pos.turn())

@@ -47,6 +47,11 @@ pub trait Opponent {
     fn redo_your_move(&mut self, why: &str);
     /// Nothing has changed for a while.
     fn remind(&mut self, waited_s: f64);
+    /// After a fault of the robot's the board does not show the game, and
+    /// the robot could not put it right: set the pieces up as `board` (a
+    /// FEN board field); `wrong` says, square by square, what the camera
+    /// sees and what belongs there.
+    fn restore_board(&mut self, board: &str, wrong: &[String]);
     /// Which piece the pawn arriving on `square` becomes; `None`: no answer
     /// within `timeout_s` (the loop takes a queen).
     fn promotion(&mut self, square: Square, timeout_s: f64) -> Option<Role>;

@@ -63,6 +63,12 @@ impl Opponent for GuiPerson {
             "Redo your move: {why}. Put the pieces back as they were and move again."
         ));
     }
+    fn restore_board(&mut self, board: &str, wrong: &[String]) {
+        self.say(format!(
+            "I could not put the board right: please set it up as {board} ({}), then take your hand off the board.",
+            wrong.join("; ")
+        ));
+    }
     fn remind(&mut self, waited_s: f64) {
         self.say(format!(
             "Still waiting for your move ({waited_s:.0} s). Take your hand off the board when you are done."

@@ -112,6 +112,9 @@ impl Opponent for HardwareTable {
     fn remind(&mut self, waited_s: f64) {
         self.opponent.remind(waited_s)
     }
+    fn restore_board(&mut self, board: &str, wrong: &[String]) {
+        self.opponent.restore_board(board, wrong)
+    }
     fn promotion(&mut self, square: Square, timeout_s: f64) -> Option<Role> {
         self.opponent.promotion(square, timeout_s)
     }

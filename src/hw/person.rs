@@ -62,6 +62,12 @@ impl Opponent for TerminalPerson {
             "Redo your move: {why}. Put the pieces back as they were and move again."
         ));
     }
+    fn restore_board(&mut self, board: &str, wrong: &[String]) {
+        self.say(&format!(
+            "I could not put the board right: please set it up as {board} ({}), then take your hand off the board.",
+            wrong.join("; ")
+        ));
+    }
     fn remind(&mut self, waited_s: f64) {
         self.say(&format!(
             "Still waiting for your move ({waited_s:.0} s). Take your hand off the board when you are done."
@@ -141,6 +147,9 @@ impl Opponent for RemotePerson {
     }
     fn remind(&mut self, waited_s: f64) {
         self.tell(serde_json::json!({ "say": "remind", "waited_s": waited_s }));
+    }
+    fn restore_board(&mut self, board: &str, wrong: &[String]) {
+        self.tell(serde_json::json!({ "say": "restore-board", "board": board, "wrong": wrong }));
     }
     fn promotion(&mut self, square: Square, _timeout_s: f64) -> Option<Role> {
         let r =

@@ -212,6 +212,104 @@ impl SimPerson {
         }
     }
 
+    /// "Set the board up as the game stands" (`target`): the person looks
+    /// at the board and puts each square right with the hand, as a person
+    /// would: a piece that belongs on no square goes to a free graveyard
+    /// slot of its colour; a square whose piece is missing, fallen or more
+    /// than [`RESTORE_OFF_CENTRE_MM`] off its centre gets the nearest piece
+    /// of that kind (set down with the person's own scatter).
+    pub fn restore(&mut self, world: &mut World, target: &shakmaty::Board) {
+        self.log
+            .push("heard: set the board up as the game stands".into());
+        let n = world.pieces.len();
+        let kind = |w: &World, i: usize| {
+            let p = w.pieces[i].piece;
+            shakmaty::Piece {
+                color: p.color,
+                role: w.pieces[i].acting.unwrap_or(p.role),
+            }
+        };
+        let centre = |w: &World, sq: Square| {
+            frames::square_center_mm(&w.scene, u8::from(sq.file()), u8::from(sq.rank()))
+        };
+        let mut used = vec![false; n];
+        let mut wanted = Vec::new();
+        for (sq, p) in target.iter() {
+            match world.piece_on(sq) {
+                Some(i)
+                    if kind(world, i) == p
+                        && world.offset_from_square_mm(i, sq) <= RESTORE_OFF_CENTRE_MM =>
+                {
+                    used[i] = true;
+                }
+                _ => wanted.push((sq, p)),
+            }
+        }
+        // Each wanted square takes the nearest piece of its kind not in place.
+        let mut arrivals = Vec::new();
+        for (sq, p) in wanted {
+            let at = centre(world, sq);
+            let nearest = (0..n)
+                .filter(|&i| !used[i] && !world.pieces[i].held && kind(world, i) == p)
+                .min_by(|&a, &b| {
+                    let d = |i: usize| {
+                        let (c, _) = world.piece_pose_mm(i);
+                        (c[0] - at[0]).hypot(c[1] - at[1])
+                    };
+                    d(a).total_cmp(&d(b))
+                });
+            match nearest {
+                Some(i) => {
+                    used[i] = true;
+                    arrivals.push((i, at));
+                }
+                None => self.log.push(format!("no {p:?} to put on {sq}")),
+            }
+        }
+        // Pieces left on the board (standing or fallen) go off it first.
+        let mut taken_slots: Vec<[f64; 2]> = Vec::new();
+        for i in (0..n).filter(|&i| !used[i]) {
+            if world.pieces[i].held {
+                continue;
+            }
+            let (c, _) = world.piece_pose_mm(i);
+            let on_board = match world.location(i) {
+                super::Location::Square(_) => true,
+                super::Location::KnockedOver => world.square_at_mm([c[0], c[1]]).is_some(),
+                _ => false,
+            };
+            if !on_board {
+                continue;
+            }
+            let color = world.pieces[i].piece.color;
+            let free = world
+                .scene
+                .graveyard
+                .grid(color)
+                .slots_mm()
+                .into_iter()
+                .find(|slot| {
+                    let clear = |p: [f64; 2]| (p[0] - slot[0]).hypot(p[1] - slot[1]) > 12.0;
+                    (0..n).all(|j| {
+                        let (c, _) = world.piece_pose_mm(j);
+                        j == i || clear([c[0], c[1]])
+                    }) && taken_slots.iter().all(|t| clear(*t))
+                });
+            match free {
+                Some(slot) => {
+                    taken_slots.push(slot);
+                    set_down(world, i, slot, 0.3);
+                }
+                None => self
+                    .log
+                    .push(format!("no free graveyard slot for piece {i}")),
+            }
+        }
+        for (i, at) in arrivals {
+            set_down(world, i, at, 0.3);
+        }
+    }
+
     /// Starts making `mv` with the hand and remembers it as played.
     fn make(&mut self, world: &mut World, mv: Move, ply: usize) -> Result<(), String> {
         let jobs = world.hand_jobs_for(&mv).ok_or_else(|| {
@@ -320,6 +418,11 @@ impl SimPerson {
 }
 
 /// The hand takes `piece` to `to_mm`, withdraws and waits `pause_s`.
+/// A piece further than this from its square's centre is put right when
+/// the person restores the board, mm (about where the camera stops seeing
+/// it on its square).
+pub const RESTORE_OFF_CENTRE_MM: f64 = 5.0;
+
 fn set_down(world: &mut World, piece: usize, to_mm: [f64; 2], pause_s: f64) {
     world.hand.push(HandJob::Transfer {
         piece,

@@ -93,6 +93,12 @@ pub enum PersonMessage {
     Remind {
         waited_s: f64,
     },
+    /// "Set the board up as `board` (a FEN board field)".
+    RestoreBoard {
+        board: String,
+        #[serde(default)]
+        wrong: Vec<String>,
+    },
     MoveSeen {
         san: String,
     },
@@ -467,6 +473,13 @@ fn hear(person: &mut SimPerson, world: &mut World, message: PersonMessage) -> se
                 .push(format!("heard a reminder after {waited_s:.0} s"));
             serde_json::json!({ "ok": true })
         }
+        PersonMessage::RestoreBoard { board, .. } => match board.parse::<shakmaty::Board>() {
+            Ok(b) => {
+                person.restore(world, &b);
+                serde_json::json!({ "ok": true })
+            }
+            Err(e) => serde_json::json!({ "ok": false, "error": format!("board {board}: {e}") }),
+        },
         PersonMessage::MoveSeen { .. } => serde_json::json!({ "ok": true }),
         PersonMessage::Promotion { square } => {
             let asked = square.parse::<Square>().ok();

@@ -141,6 +141,15 @@ impl Opponent for TwinTable {
             p.redo(&mut self.world);
         }
     }
+    fn restore_board(&mut self, board: &str, _wrong: &[String]) {
+        let Some(p) = self.person.as_mut() else {
+            return;
+        };
+        match board.parse::<shakmaty::Board>() {
+            Ok(b) => p.restore(&mut self.world, &b),
+            Err(e) => p.log.push(format!("cannot read the board {board}: {e}")),
+        }
+    }
     fn remind(&mut self, waited_s: f64) {
         if let Some(p) = self.person.as_mut() {
             p.log

@@ -128,7 +128,13 @@ pub fn find_corners<C: PixelClasses>(
     frame_ratio: f64,
     scratch: &mut Scratch,
 ) -> Result<ImageCorners, BoardError> {
-    // Where the last frame's board was found by its shape, look there first.
+    let fast = extreme_corners(&mut map, scratch);
+    if let Ok(corners) = &fast {
+        if checker_score(&mut map, corners, frame_ratio) >= MIN_CHECKER_SCORE {
+            return fast;
+        }
+    }
+    // Where an earlier frame's clear board was found by its shape.
     if let Some(last) = scratch.last_by_shape {
         if let Some((corners, score)) = corners_within(&mut map, &last, frame_ratio, scratch) {
             if score >= MIN_CHECKER_SCORE {
@@ -136,37 +142,23 @@ pub fn find_corners<C: PixelClasses>(
             }
         }
     }
-    let fast = extreme_corners(&mut map, scratch);
-    let fast_score = match &fast {
-        Ok(corners) => {
-            let score = checker_score(&mut map, corners, frame_ratio);
-            if score >= MIN_CHECKER_SCORE {
-                return fast;
+    match corners_by_shape(&mut map, frame_ratio, scratch) {
+        // Nothing dark but the board: what the paper's search found (a
+        // hand or the arm over the board), as ever.
+        None => fast,
+        Some((corners, score)) if score >= MIN_CHECKER_SCORE => {
+            if score >= CLEAR_BOARD_SCORE {
+                scratch.last_by_shape = Some(corners);
             }
-            Some(score)
+            Ok(corners)
         }
-        Err(_) => None,
-    };
-    let found = corners_by_shape(&mut map, frame_ratio, scratch);
-    if let Some((corners, score)) = found {
-        if score >= MIN_CHECKER_SCORE {
-            scratch.last_by_shape = Some(corners);
-        }
-    }
-    match found {
-        Some((corners, score)) if score >= MIN_CHECKER_SCORE => Ok(corners),
-        best => match (fast, fast_score) {
-            (Err(e), _) if best.is_none() => Err(e),
-            (_, score) => Err(BoardError::NoChecker {
-                score: best
-                    .map(|b| b.1)
-                    .into_iter()
-                    .chain(score)
-                    .fold(0.0, f64::max),
-            }),
-        },
+        Some((_, score)) => Err(BoardError::NoChecker { score }),
     }
 }
+
+/// A board found by its shape with at least this [`checker_score`] is
+/// clear (nothing over its frame's corners): the next frames look there.
+const CLEAR_BOARD_SCORE: f64 = 0.8;
 
 /// How plainly the quadrilateral `corners` (the frame's outer corners,
 /// clockwise from top-left) holds a board: four points near the corners of
@@ -235,7 +227,9 @@ const SHAPE_GRID_PX: usize = 4;
 /// cells on a coarse grid (8-connected), the largest first; in each
 /// region's neighbourhood the paper's search ([`extreme_corners`]) finds
 /// its corners, and the region whose corners frame the best checker
-/// pattern wins. `None` when no region gives plausible corners.
+/// pattern wins. `None` when nothing else large is dark (the paper's
+/// search on the whole image saw the same) or no region gives plausible
+/// corners.
 fn corners_by_shape<C: PixelClasses>(
     map: &mut C,
     frame_ratio: f64,
@@ -305,6 +299,10 @@ fn corners_by_shape<C: PixelClasses>(
     }
     // A board's frame alone is ≈ 4 × 40 cells at 160 pixels a side.
     regions.retain(|r| r.cells >= 40);
+    if regions.len() < 2 {
+        // Only the board is dark: the paper's search already saw it all.
+        return None;
+    }
     regions.sort_by_key(|r| std::cmp::Reverse(r.cells));
     let rough: Vec<[Point2<f64>; 4]> = regions
         .iter()
@@ -747,6 +745,14 @@ pub enum Cell {
 }
 
 impl Cell {
+    /// What a piece of `color` shows: White's pieces are light, Black's dark.
+    pub fn of(color: shakmaty::Color) -> Cell {
+        match color {
+            shakmaty::Color::White => Cell::Light,
+            shakmaty::Color::Black => Cell::Dark,
+        }
+    }
+
     pub fn to_char(self) -> char {
         match self {
             Cell::Empty => '.',
@@ -769,12 +775,7 @@ impl Occupancy {
     pub fn from_board(board: &shakmaty::Board) -> Occupancy {
         let mut o = Occupancy::empty();
         for (sq, p) in board.iter() {
-            o.0[u8::from(sq.rank()) as usize][u8::from(sq.file()) as usize] =
-                if p.color == shakmaty::Color::White {
-                    Cell::Light
-                } else {
-                    Cell::Dark
-                };
+            o.0[u8::from(sq.rank()) as usize][u8::from(sq.file()) as usize] = Cell::of(p.color);
         }
         o
     }

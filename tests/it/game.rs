@@ -261,6 +261,79 @@ fn a_bumped_piece_is_seen_and_put_right() {
     );
 }
 
+/// A placed piece pushed 14 mm off its square: the camera sees the square
+/// empty and no piece elsewhere; the robot re-grasps it where the camera
+/// locates it. (Before: no correction for a piece missing alone, and the
+/// game was adjourned at the person's next move.)
+#[test]
+fn a_piece_pushed_off_its_square_is_regrasped_where_the_camera_sees_it() {
+    let out = std::env::temp_dir().join(format!("marineblue-it-{}-regrasp", std::process::id()));
+    let Some(r) = play_json(&[
+        "play",
+        "--max-plies",
+        "8",
+        "--bump",
+        "6:0,14",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]) else {
+        return;
+    };
+    assert_eq!(r["termination"], "max-plies", "{}", r["faults"]);
+    assert_eq!(r["faults"].as_array().unwrap().len(), 1, "{}", r["faults"]);
+    assert_eq!(r["faults"][0]["kind"], "verify");
+    assert_eq!(r["faults"][0]["recovered"], true);
+    assert_eq!(r["moves"][5]["retries"], 1);
+    assert_eq!(r["unrecovered_faults"], 0);
+    let _ = std::fs::remove_dir_all(out);
+}
+
+/// A placed piece pushed onto the corner of four squares: two
+/// corrections cannot put it right, so the person is asked to set the
+/// board up as the game stands (square by square), the loop waits for the
+/// camera to see it, and the game goes on. (Before: adjourned.)
+#[test]
+fn when_corrections_give_up_the_person_is_asked_to_restore_the_board() {
+    let out = std::env::temp_dir().join(format!("marineblue-it-{}-restore", std::process::id()));
+    let Some(r) = play_json(&[
+        "play",
+        "--max-plies",
+        "6",
+        "--bump",
+        "4:15,15",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]) else {
+        return;
+    };
+    assert_eq!(r["termination"], "max-plies", "{}", r["faults"]);
+    let faults = r["faults"].as_array().unwrap();
+    let restore = faults
+        .iter()
+        .find(|f| f["kind"] == "restore-board")
+        .unwrap_or_else(|| panic!("no restore-board fault: {faults:?}"));
+    assert_eq!(restore["recovered"], true);
+    let message = restore["message"].as_str().unwrap();
+    assert!(message.contains("belongs here"), "{message}");
+    assert_eq!(faults[0]["kind"], "verify");
+    assert!(
+        faults[0]["message"]
+            .as_str()
+            .unwrap()
+            .ends_with("the person restored the board"),
+        "{}",
+        faults[0]["message"]
+    );
+    assert_eq!(r["unrecovered_faults"], 0);
+    assert_eq!(
+        r["true_final_board"].as_str().unwrap(),
+        r["final_fen"].as_str().unwrap().split(' ').next().unwrap()
+    );
+    let _ = std::fs::remove_dir_all(out);
+}
+
 fn play_json(args: &[&str]) -> Option<serde_json::Value> {
     if !graphics_adapter() {
         return None;
@@ -564,6 +637,9 @@ impl Opponent for CountingTable {
     }
     fn remind(&mut self, waited_s: f64) {
         self.inner.remind(waited_s)
+    }
+    fn restore_board(&mut self, board: &str, wrong: &[String]) {
+        self.inner.restore_board(board, wrong)
     }
     fn promotion(&mut self, square: shakmaty::Square, timeout_s: f64) -> Option<shakmaty::Role> {
         self.inner.promotion(square, timeout_s)
