@@ -821,12 +821,23 @@ impl Scene {
     /// Boxes on the table: a real size, on the table, clear of the board
     /// and the graveyards (the arm and the hand work there).
     fn validate_objects(&self, v: &mut Validator) {
+        if self.objects.is_empty() {
+            return;
+        }
         let b = &self.board;
         let c = 4.0 * b.square_mm;
         let t = b.table_half_size_mm;
         let board_half = c + b.frame_width_mm;
         let board_centre = [c + b.shift_mm[0], c + b.shift_mm[1]];
-        let (gmin, gmax) = crate::sim::world::graveyard_bounds(self);
+        // The graveyards' extent, where their grids are of a sane size
+        // (validate_graveyard names the others).
+        let slots = |g: &SlotGrid| g.rows.saturating_mul(g.columns);
+        let sane = slots(&self.graveyard.white) <= 1000 && slots(&self.graveyard.black) <= 1000;
+        let (gmin, gmax) = if sane {
+            crate::sim::world::graveyard_bounds(self)
+        } else {
+            ([f64::MAX; 2], [f64::MIN; 2])
+        };
         for (i, o) in self.objects.iter().enumerate() {
             let f = |field: &str| format!("objects[{i}].{field}");
             for (k, x) in o.size_mm.iter().enumerate() {

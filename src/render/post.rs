@@ -108,27 +108,30 @@ impl PostProcess {
         let row_len = w * 3;
         let acc = &mut self.row_acc;
         // Horizontal into scratch.
+        let kernel = &self.kernel;
+        // One pixel's sum, its neighbours clamped at the row's ends.
+        let clamped = |src: &[u8], dst: &mut [u8], x: usize| {
+            for c in 0..3 {
+                let mut a = 0.0f32;
+                for (k, wgt) in kernel.iter().enumerate() {
+                    let xx = (x + k).saturating_sub(r).min(w - 1);
+                    a += wgt * src[xx * 3 + c] as f32;
+                }
+                dst[x * 3 + c] = a.round() as u8;
+            }
+        };
         for (src, dst) in rgb
             .chunks_exact(row_len)
             .zip(self.scratch.chunks_exact_mut(row_len))
         {
             if w <= 2 * r {
-                for x in 0..w {
-                    for c in 0..3 {
-                        let mut a = 0.0f32;
-                        for (k, wgt) in self.kernel.iter().enumerate() {
-                            let xx = (x + k).saturating_sub(r).min(w - 1);
-                            a += wgt * src[xx * 3 + c] as f32;
-                        }
-                        dst[x * 3 + c] = a.round() as u8;
-                    }
-                }
+                (0..w).for_each(|x| clamped(src, dst, x));
                 continue;
             }
             // Interior: output i (x·3 + c, x in r..w−r) reads src[i + 3(k − r)].
             let inner = (w - 2 * r) * 3;
             acc[..inner].fill(0.0);
-            for (k, wgt) in self.kernel.iter().enumerate() {
+            for (k, wgt) in kernel.iter().enumerate() {
                 for (a, v) in acc[..inner].iter_mut().zip(&src[k * 3..k * 3 + inner]) {
                     *a += wgt * *v as f32;
                 }
@@ -136,22 +139,13 @@ impl PostProcess {
             for (d, a) in dst[r * 3..r * 3 + inner].iter_mut().zip(&acc[..inner]) {
                 *d = a.round() as u8;
             }
-            // The r pixels at each end, clamped.
-            for x in (0..r).chain(w - r..w) {
-                for c in 0..3 {
-                    let mut a = 0.0f32;
-                    for (k, wgt) in self.kernel.iter().enumerate() {
-                        let xx = (x + k).saturating_sub(r).min(w - 1);
-                        a += wgt * src[xx * 3 + c] as f32;
-                    }
-                    dst[x * 3 + c] = a.round() as u8;
-                }
-            }
+            // The r pixels at each end.
+            (0..r).chain(w - r..w).for_each(|x| clamped(src, dst, x));
         }
         // Vertical back into rgb: whole rows at a time.
         for y in 0..h {
             acc[..row_len].fill(0.0);
-            for (k, wgt) in self.kernel.iter().enumerate() {
+            for (k, wgt) in kernel.iter().enumerate() {
                 let yy = (y + k).saturating_sub(r).min(h - 1);
                 let src = &self.scratch[yy * row_len..(yy + 1) * row_len];
                 for (a, v) in acc[..row_len].iter_mut().zip(src) {

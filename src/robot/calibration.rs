@@ -352,44 +352,19 @@ impl RobotCalibration {
         Some(u)
     }
 
-    /// Units for a joint angle of servo `i` standing at `current` units,
-    /// last reached moving up (`came_up`) or down. Where the joint stands is
-    /// read with the map of the direction it came from; an angle that
-    /// needs the units to rise takes the up-map, one that needs them to
-    /// fall the down-map. (Choosing by the units alone flips between the
-    /// maps on steps smaller than the hysteresis: each such step would
-    /// reverse the servo inside its dead band and gear play.)
-    pub fn units_directional(
-        &self,
-        i: usize,
-        angle_deg: f64,
-        current: i32,
-        came_up: bool,
-    ) -> Option<i32> {
-        let up_map = &self.maps[i];
-        let down_map = self.maps_down.get(i).unwrap_or(up_map);
-        let here = if came_up { up_map } else { down_map }.angle_deg(f64::from(current));
-        // Whether the angle grows with the units.
-        let rising = up_map.coefficients[1] >= 0.0;
-        if (angle_deg > here) == rising {
-            up_map.units_for(angle_deg)
-        } else {
-            down_map.units_for(angle_deg)
+    /// Units for a joint angle of servo `i` when it comes from `current`:
+    /// the up-map if that means moving up, else the down-map.
+    pub fn units_directional(&self, i: usize, angle_deg: f64, current: i32) -> Option<i32> {
+        let up = self.maps[i].units_for(angle_deg)?;
+        if up >= current {
+            return Some(up);
         }
-    }
-
-    /// How many units apart servo `i`'s up and down maps put its mid-range
-    /// angle: its dead band plus its gear backlash, as calibration measured
-    /// them (0 without a down map).
-    pub fn hysteresis_units(&self, i: usize) -> i32 {
-        let angle = self.maps[i].angle_deg(0.0);
-        match (
-            self.maps[i].units_for(angle),
-            self.maps_down.get(i).and_then(|m| m.units_for(angle)),
-        ) {
-            (Some(up), Some(down)) => (up - down).abs(),
-            _ => 0,
-        }
+        let down = self
+            .maps_down
+            .get(i)
+            .unwrap_or(&self.maps[i])
+            .units_for(angle_deg)?;
+        Some(if down <= current { down } else { up })
     }
 
     /// A board-frame point (mm, from the board's drawing) in the robot frame.
@@ -649,35 +624,6 @@ mod tests {
             park_units: [0; 5],
             approach_units: 40,
         }
-    }
-
-    #[test]
-    fn small_steps_keep_one_map_and_hysteresis_is_the_maps_distance() {
-        // 80° over 1400 units; reached from below a position stops 2° lower
-        // (dead band and gear play): the up map is the down map shifted.
-        let mut cal = sample_calibration();
-        cal.maps_down[0].coefficients[0] = 2.0;
-        assert_eq!(cal.hysteresis_units(0), 35);
-        // Down in steps of 0.5° (9 units), well inside the hysteresis: every
-        // step keeps the down map and the units fall steadily (choosing by
-        // the units alone went up 26 and down 44 units by turns).
-        let mut units = cal.maps[0].units_for(10.0).unwrap();
-        let mut came_up = true;
-        let mut angle = 10.0;
-        for _ in 0..6 {
-            angle -= 0.5;
-            let next = cal.units_directional(0, angle, units, came_up).unwrap();
-            assert!(next < units, "{angle}°: {units} → {next}");
-            assert_eq!(next, cal.maps_down[0].units_for(angle).unwrap());
-            came_up = false;
-            units = next;
-        }
-        // Back up: the up map, at once.
-        let next = cal
-            .units_directional(0, angle + 0.5, units, came_up)
-            .unwrap();
-        assert_eq!(next, cal.maps[0].units_for(angle + 0.5).unwrap());
-        assert!(next > units);
     }
 
     #[test]

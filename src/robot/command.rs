@@ -74,8 +74,6 @@ pub struct CommandLayer {
     arm: ArmModel,
     /// Last targets sent, units (servos 1–5).
     pub targets: [i32; 5],
-    /// Whether each servo reached its target moving up (the map it stands by).
-    came_up: [bool; 5],
     over: Option<([f64; 2], f64, f64, Elbow)>,
     /// The last script's targets after each move it sent, with the index of
     /// the step that sent it (for the clearance sweep).
@@ -90,14 +88,9 @@ pub struct CommandLayer {
 pub const VERTICAL_STEP_MM: f64 = 5.0;
 /// The last part of a vertical move goes in one move of this size, mm.
 pub const FINAL_STEP_MM: f64 = 15.0;
-/// In the final move each of servos 1–4 changes by at least this, units
-/// (more than a hobby servo's dead band), and by at least
-/// [`FINAL_CHANGE_PER_HYSTERESIS`] times its calibrated hysteresis.
+/// In the final move each of servos 1–3 changes by at least this, units
+/// (more than a hobby servo's dead band).
 pub const MIN_FINAL_CHANGE_UNITS: i32 = 20;
-/// A final move must turn the motor through the whole dead band and the
-/// gear play (the up and down maps' distance, [`RobotCalibration::hysteresis_units`])
-/// and then some, or the output shaft may stay on the far side of its play.
-pub const FINAL_CHANGE_PER_HYSTERESIS: f64 = 1.2;
 
 impl CommandLayer {
     pub fn new(
@@ -111,7 +104,6 @@ impl CommandLayer {
             gripper,
             arm,
             targets: start_units,
-            came_up: [true; 5],
             over: None,
             trace: Vec::new(),
             step: 0,
@@ -129,16 +121,9 @@ impl CommandLayer {
         let angle = (opening_mm - g.opening_at_zero_deg_mm) / g.opening_mm_per_deg;
         let u = self
             .calibration
-            .units_directional(4, angle, self.targets[4], self.came_up[4])
+            .units_directional(4, angle, self.targets[4])
             .unwrap_or(0);
         u.clamp(self.calibration.min_units[4], self.calibration.max_units[4])
-    }
-
-    /// The least change of servo `i` in a final move ([`MIN_FINAL_CHANGE_UNITS`],
-    /// [`FINAL_CHANGE_PER_HYSTERESIS`]).
-    fn least_final_change_units(&self, i: usize) -> i32 {
-        let h = f64::from(self.calibration.hysteresis_units(i));
-        MIN_FINAL_CHANGE_UNITS.max((h * FINAL_CHANGE_PER_HYSTERESIS).ceil() as i32)
     }
 
     fn emit_move(&mut self, out: &mut String, units: [i32; 4]) {
@@ -148,19 +133,8 @@ impl CommandLayer {
             units[0], units[1], units[2], units[3]
         );
         let _ = writeln!(out, "pause 0");
-        for (i, u) in units.into_iter().enumerate() {
-            self.set_target(i, u);
-        }
+        self.targets[..4].copy_from_slice(&units);
         self.trace.push((self.step, self.targets));
-    }
-
-    /// Servo `i` is sent to `units`: the direction it comes from changes
-    /// only if it moves.
-    fn set_target(&mut self, i: usize, units: i32) {
-        if units != self.targets[i] {
-            self.came_up[i] = units > self.targets[i];
-        }
-        self.targets[i] = units;
     }
 
     /// The opening between the finger faces the robot believes gripper
@@ -192,7 +166,7 @@ impl CommandLayer {
         for (i, slot) in u.iter_mut().enumerate() {
             *slot = self
                 .calibration
-                .units_directional(i, s.joints_deg[i], self.targets[i], self.came_up[i])
+                .units_directional(i, s.joints_deg[i], self.targets[i])
                 .ok_or_else(|| fail("servo map not invertible".into()))?;
         }
         Ok(u)
@@ -217,13 +191,13 @@ impl CommandLayer {
                         .unwrap_or(self.gripper.open_margin_mm);
                     let u = self.gripper_units(self.gripper.open_mm.min(diameter_mm + margin));
                     let _ = writeln!(out, "move 5 to {u}\npause 2");
-                    self.set_target(4, u);
+                    self.targets[4] = u;
                     self.trace.push((index, self.targets));
                 }
                 Step::Close { diameter_mm } => {
                     let u = self.gripper_units((diameter_mm - self.gripper.squeeze_mm).max(0.0));
                     let _ = writeln!(out, "move 5 to {u}\npause 2");
-                    self.set_target(4, u);
+                    self.targets[4] = u;
                     self.trace.push((index, self.targets));
                 }
                 Step::Over {
@@ -264,14 +238,10 @@ impl CommandLayer {
                             ];
                             let mut pre = before;
                             let mut needed = false;
-                            for i in 0..4 {
-                                let least = self.least_final_change_units(i);
-                                if (units[i] - before[i]).abs() < least {
+                            for i in 0..3 {
+                                if (units[i] - before[i]).abs() < MIN_FINAL_CHANGE_UNITS {
                                     let dir = if units[i] >= before[i] { 1 } else { -1 };
-                                    pre[i] = (units[i] - dir * least).clamp(
-                                        self.calibration.min_units[i],
-                                        self.calibration.max_units[i],
-                                    );
+                                    pre[i] = units[i] - dir * MIN_FINAL_CHANGE_UNITS;
                                     needed = true;
                                 }
                             }

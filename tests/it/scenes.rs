@@ -47,10 +47,6 @@ fn variants_differ_from_the_default_where_they_say() {
     let wooden = Scene::load(&repo_path("scenes/wooden-set.toml")).unwrap();
     assert_ne!(wooden.board.light_square_rgb, base.board.light_square_rgb);
     assert_ne!(wooden.pieces.dark_rgb, base.pieces.dark_rgb);
-    let sloppy = Scene::load(&repo_path("scenes/sloppy-servos.toml")).unwrap();
-    let worn = &worn.arm.servos[0];
-    assert!(sloppy.arm.servos[0].deadband_units > worn.deadband_units);
-    assert!(sloppy.arm.servos[0].backlash_deg > worn.backlash_deg);
     let side = Scene::load(&repo_path("scenes/side-light.toml")).unwrap();
     assert!(side.lights.direction[2].abs() < side.lights.direction[0].abs());
 }
