@@ -22,6 +22,10 @@ pub struct BenchReport {
     /// Wall time of one 640×480 frame of the start position, render and
     /// readback and sensor effects included, on `render_adapter`, ms (median of 50).
     pub render_ms_per_frame: Option<f64>,
+    /// Wall time of one 640×480 watching frame while the person's hand
+    /// moves a piece (what moved redrawn, the kept frame resampled to the
+    /// frame's pose and light, sensor effects), ms (median of 50).
+    pub render_watch_ms_per_frame: Option<f64>,
     /// The adapter the camera used, or why there was none.
     pub render_adapter: String,
     /// Frame → occupancy grid (classification, corners, homography, 64
@@ -133,7 +137,7 @@ pub fn run(scene: &Scene, scene_path: &std::path::Path) -> Result<BenchReport, S
     }
     let (
         Some((factor, us, sim_s)),
-        Some((render_ms, adapter)),
+        Some((render_ms, watch_ms, adapter)),
         Some(v),
         Some(ik_us),
         Some(robix_rate),
@@ -162,6 +166,7 @@ pub fn run(scene: &Scene, scene_path: &std::path::Path) -> Result<BenchReport, S
         physics_us_per_step: us,
         physics_sim_seconds: sim_s,
         render_ms_per_frame: Some(render_ms),
+        render_watch_ms_per_frame: Some(watch_ms),
         render_adapter: adapter,
         vision_ms_per_frame: Some(v.0),
         vision_square_accuracy: Some(v.1),
@@ -254,17 +259,24 @@ pub fn physics(scene: &Scene) -> Result<(f64, f64, f64), String> {
     Ok((sim_s / wall, wall * 1e6 / steps as f64, sim_s))
 }
 
-/// Median wall time of a 640×480 frame; checks the frame shows the board.
-fn render(scene: &Scene) -> Result<(f64, String), String> {
+/// Median wall times of a 640×480 full frame and of a watching frame
+/// while the hand moves a piece; checks the frames show the board.
+fn render(scene: &Scene) -> Result<(f64, f64, String), String> {
     let mut scene = scene.clone();
     scene.camera.resolution = [640, 480];
+    scene.camera.incremental_watch = true;
     let mut world = World::new(&scene, &Board::default(), scene.seed);
     world.settle(1.0);
     let mut camera = crate::render::Camera::new(&scene, scene.seed).map_err(|e| e.to_string())?;
     let mut frame = image::RgbImage::new(640, 480);
+    let black = |f: &image::RgbImage| f.get_pixel(320, 240).0.iter().all(|c| *c < 5);
     camera
         .capture_into(&world, &mut frame)
         .map_err(|e| e.to_string())?; // warm-up
+    let median = |mut t: Vec<f64>| {
+        t.sort_by(f64::total_cmp);
+        t[t.len() / 2]
+    };
     let mut times = Vec::with_capacity(50);
     for _ in 0..50 {
         let t = Instant::now();
@@ -273,12 +285,34 @@ fn render(scene: &Scene) -> Result<(f64, String), String> {
             .map_err(|e| e.to_string())?;
         times.push(t.elapsed().as_secs_f64() * 1e3);
     }
-    times.sort_by(f64::total_cmp);
-    let centre = frame.get_pixel(320, 240).0;
-    if centre.iter().all(|c| *c < 5) {
+    if black(&frame) {
         return Err("the frame is black".into());
     }
-    Ok((times[times.len() / 2], camera.adapter_name()))
+    let full_ms = median(times);
+    let piece = world
+        .piece_on(Square::E2)
+        .ok_or("bench: no pawn on e2 to move")?;
+    world.hand.push(HandJob::Transfer {
+        piece,
+        to_mm: frames::square_center_mm(&scene, 4, 3),
+        scatter: true,
+    });
+    camera
+        .watch_into(&world, &mut frame)
+        .map_err(|e| e.to_string())?; // the kept frame
+    let mut times = Vec::with_capacity(50);
+    for _ in 0..50 {
+        world.run_for(0.1);
+        let t = Instant::now();
+        camera
+            .watch_into(&world, &mut frame)
+            .map_err(|e| e.to_string())?;
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    if black(&frame) {
+        return Err("the watching frame is black".into());
+    }
+    Ok((full_ms, median(times), camera.adapter_name()))
 }
 
 /// The regression games, compiled in so the bench runs from any directory.

@@ -1203,6 +1203,9 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     ),
                     None => println!("render_ms_per_frame      -  ({})", report.render_adapter),
                 }
+                if let Some(ms) = report.render_watch_ms_per_frame {
+                    println!("render_watch_ms_per_frame {ms:.2}");
+                }
             }
             Ok(ExitCode::SUCCESS)
         }

@@ -227,6 +227,41 @@ pub fn robot_body(scene: &Scene) -> BodyDrawing {
 /// piece seen further off stands on a line or lies fallen, and an aim there
 /// would reach into the neighbour's square.
 pub const MAX_AIM_OFFSET_MM: f64 = 10.0;
+/// The largest offset a grasp aims at where the squares it reaches into
+/// are empty, in squares.
+pub const MAX_STRAY_AIM_SQUARES: f64 = 0.7;
+
+/// Room around a stray piece's outline a grasp there needs clear, mm: the
+/// fingers closing on it from its sides.
+const STRAY_GRASP_MARGIN_MM: f64 = 4.0;
+
+/// Whether a piece of `reach_mm` radius seen `d` mm (files, ranks) off the
+/// centre of `sq`, with the grasp's margin around it, overlaps only `sq`
+/// and squares empty on `board` (off the board counts as empty).
+fn reaches_only_empty_squares(
+    board: &Board,
+    sq: shakmaty::Square,
+    d: [f64; 2],
+    square_mm: f64,
+    reach_mm: f64,
+) -> bool {
+    let (f, r) = (u32::from(sq.file()) as f64, u32::from(sq.rank()) as f64);
+    let aim = [(f + 0.5) * square_mm + d[0], (r + 0.5) * square_mm + d[1]];
+    [[-1.0, -1.0], [1.0, -1.0], [-1.0, 1.0], [1.0, 1.0]]
+        .iter()
+        .all(|s| {
+            let (x, y) = (aim[0] + s[0] * reach_mm, aim[1] + s[1] * reach_mm);
+            let (fi, ri) = ((x / square_mm).floor(), (y / square_mm).floor());
+            if !(0.0..8.0).contains(&fi) || !(0.0..8.0).contains(&ri) {
+                return true;
+            }
+            let other = shakmaty::Square::from_coords(
+                shakmaty::File::new(fi as u32),
+                shakmaty::Rank::new(ri as u32),
+            );
+            other == sq || board.piece_at(other).is_none()
+        })
+}
 
 impl RobotArm {
     pub fn new(scene: &Scene, calibration: RobotCalibration) -> RobotArm {
@@ -252,14 +287,30 @@ impl RobotArm {
         }
     }
 
-    /// Where the camera saw pieces (offsets from their squares' centres,
-    /// board frame, mm) for the next script's grasps; implausible offsets
-    /// (beyond [`MAX_AIM_OFFSET_MM`], not finite) are left out.
-    pub fn aim_at_seen(&mut self, offsets: impl IntoIterator<Item = (shakmaty::Square, [f64; 2])>) {
+    /// Where the camera saw the pieces of `board` (offsets from their
+    /// squares' centres, board frame, mm) for the next script's grasps.
+    /// Offsets up to [`MAX_AIM_OFFSET_MM`] are aimed at; larger ones, up to
+    /// [`MAX_STRAY_AIM_SQUARES`] of a square (a piece pushed onto a line),
+    /// only where every other square the piece and the fingers around it
+    /// overlap there is empty on `board`. The rest (and anything not finite) are left out.
+    pub fn aim_at_seen(
+        &mut self,
+        board: &Board,
+        offsets: impl IntoIterator<Item = (shakmaty::Square, [f64; 2])>,
+    ) {
+        let layout = &self.layout;
+        let square_mm = layout.square_mm;
         self.seen_offsets_mm = offsets
             .into_iter()
-            .filter(|(_, d)| {
-                d.iter().all(|v| v.is_finite()) && d[0].hypot(d[1]) <= MAX_AIM_OFFSET_MM
+            .filter(|(sq, d)| {
+                let off = d[0].hypot(d[1]);
+                let reach_mm = board.piece_at(*sq).map_or(square_mm / 2.0, |p| {
+                    layout.diameter(p.role) / 2.0 + STRAY_GRASP_MARGIN_MM
+                });
+                d.iter().all(|v| v.is_finite())
+                    && (off <= MAX_AIM_OFFSET_MM
+                        || (off <= MAX_STRAY_AIM_SQUARES * square_mm
+                            && reaches_only_empty_squares(board, *sq, *d, square_mm, reach_mm)))
             })
             .collect();
     }
@@ -644,4 +695,40 @@ pub fn play_twin(cfg: &GameConfig) -> Result<Report, GameError> {
     let mut cfg = cfg.clone();
     cfg.opponent_name = person_name(&cfg, &table);
     crate::game::play_on(&cfg, Box::new(table), vision_cal, robot_cal, calibration_s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_stray_piece_is_aimed_at_only_where_its_neighbours_are_empty() {
+        // A pawn on d5 pushed 15 mm towards d6 (30 mm squares, 18 mm pawn).
+        let board: Board = "8/8/2n5/3p4/8/8/8/8".parse().unwrap();
+        let d5 = shakmaty::Square::D5;
+        assert!(reaches_only_empty_squares(
+            &board,
+            d5,
+            [-1.0, 15.0],
+            30.0,
+            13.0
+        ));
+        // Towards the knight on c6: its square would be reached into.
+        assert!(!reaches_only_empty_squares(
+            &board,
+            d5,
+            [-12.0, 12.0],
+            30.0,
+            13.0
+        ));
+        // Off the board's edge counts as empty.
+        let edge: Board = "8/8/8/8/8/8/8/7P".parse().unwrap();
+        assert!(reaches_only_empty_squares(
+            &edge,
+            shakmaty::Square::H1,
+            [14.0, -14.0],
+            30.0,
+            13.0
+        ));
+    }
 }

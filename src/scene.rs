@@ -474,10 +474,21 @@ pub struct Camera {
     /// Multisample anti-aliasing samples per pixel: 1 (off) or 4. Default 4.
     #[serde(default = "default_msaa")]
     pub msaa_samples: u32,
+    /// Frames taken to watch (the person's move, the safety look) redraw
+    /// only what moved since the last one, at the nominal pose and light,
+    /// and are resampled to their own jittered pose and light; frames that
+    /// verify a move are always full renders. `false`: every frame is a
+    /// full render. Default true.
+    #[serde(default = "default_true")]
+    pub incremental_watch: bool,
 }
 
 fn default_msaa() -> u32 {
     4
+}
+
+fn default_true() -> bool {
+    true
 }
 
 /// Lights: one directional light plus ambient.

@@ -42,6 +42,15 @@ pub struct Seen<'a> {
 /// Sees every frame a game takes (and reads).
 pub type FrameObserver = Box<dyn FnMut(&Seen<'_>) + Send>;
 
+/// What a frame is taken for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Look {
+    /// A reading the game acts on: a full frame.
+    Verify,
+    /// Watching for a change: a frame the table may make more cheaply.
+    Watch,
+}
+
 pub(crate) struct Loop {
     pub(super) timing: WallBreakdown,
     /// A small copy of the last verified frame of every ply.
@@ -66,8 +75,21 @@ impl Loop {
     /// Takes a frame into `self.frame` and reads it (both timed); the
     /// observer sees the frame with that reading.
     pub(super) fn look(&mut self) -> Result<Result<Reading, VisionError>, String> {
+        self.look_for(Look::Verify)
+    }
+
+    /// [`Loop::look`] for watching: the frame may be a cheaper one
+    /// ([`seams::FrameSource::watch`]); nothing is verified by it alone.
+    pub(super) fn watch(&mut self) -> Result<Result<Reading, VisionError>, String> {
+        self.look_for(Look::Watch)
+    }
+
+    fn look_for(&mut self, look: Look) -> Result<Result<Reading, VisionError>, String> {
         let t = Instant::now();
-        self.table.capture(&mut self.frame)?;
+        match look {
+            Look::Verify => self.table.capture(&mut self.frame)?,
+            Look::Watch => self.table.watch(&mut self.frame)?,
+        }
         self.timing.render_s += t.elapsed().as_secs_f64();
         let t = Instant::now();
         let reading = self.vision.analyse(&self.frame);
@@ -117,19 +139,33 @@ impl Loop {
         spots.into_iter().map(|s| (s.square, s.offset_mm)).collect()
     }
 
-    /// Takes frames until `debounce` accepts an unoccluded reading.
+    /// Takes a full frame and tells whether it reads `o`, unoccluded: a
+    /// reading watched to stability is acted on only when a full frame
+    /// shows it too (and the last frame, which pieces are located in, is
+    /// that full frame).
+    pub(super) fn confirms(&mut self, o: &Occupancy) -> Result<bool, String> {
+        let reading = self.look()?;
+        self.save_frame();
+        Ok(matches!(reading, Ok(r) if !r.occluded && r.occupancy == *o))
+    }
+
+    /// Watches until `debounce` accepts an unoccluded reading that a full
+    /// frame confirms.
     pub(super) fn stable_reading(&mut self) -> Result<Occupancy, String> {
         self.debounce.reset();
         let t0 = self.table.now_s();
         loop {
-            let reading = self.look()?;
+            let reading = self.watch()?;
             self.save_frame();
             let reading = match reading {
                 Ok(r) if !r.occluded => Some(r.occupancy),
                 _ => None,
             };
             if let Some(o) = self.debounce.feed(reading) {
-                return Ok(o);
+                if self.confirms(&o)? {
+                    return Ok(o);
+                }
+                self.debounce.reset();
             }
             if self.table.now_s() - t0 > READ_TIMEOUT_S {
                 return Err("no stable reading of the board".into());
@@ -167,7 +203,7 @@ impl Game {
         let mut redo_fault: Option<usize> = None;
         self.lp.debounce.reset();
         let seen = loop {
-            let reading = match self.lp.look() {
+            let reading = match self.lp.watch() {
                 Ok(r) => r,
                 Err(e) => {
                     self.fault(ply, "camera", e, false);
@@ -182,7 +218,14 @@ impl Game {
             };
             if let Some(o) = self.lp.debounce.feed(unoccluded) {
                 match position::infer(&self.pos, &o, Role::Queen) {
-                    Inference::Move(m) => break self.with_promotion_piece(m),
+                    Inference::Move(m) => match self.lp.confirms(&o) {
+                        Ok(true) => break self.with_promotion_piece(m),
+                        Ok(false) => self.lp.debounce.reset(),
+                        Err(e) => {
+                            self.fault(ply, "camera", e, false);
+                            return None;
+                        }
+                    },
                     Inference::NoChange => illegal = None,
                     Inference::Illegal { .. } | Inference::Ambiguous(_) => match illegal {
                         Some((prev, since)) if prev == o => {

@@ -30,7 +30,7 @@ impl Game {
         // Where the pieces stand within their squares, seen in the last
         // frame (the board as the human left it): the grasps aim there.
         let seen = self.lp.locate_pieces(self.pos.board());
-        self.arm.aim_at_seen(seen);
+        self.arm.aim_at_seen(self.pos.board(), seen);
         let cal = self.arm.commands.calibration.clone();
         let square_mm = self.cfg.scene.board.square_mm;
         let (played, paused_s, pauses, false_pauses) = {

@@ -178,7 +178,7 @@ impl<'a> GuardedDriver<'a> {
     /// Whether the board is clear of intruders now (takes a frame). Fails
     /// closed: with no frame the arm does not move.
     fn clear(&mut self) -> Result<bool, DriverError> {
-        let analysed = self.lp.look().map_err(|e| DriverError::Port {
+        let analysed = self.lp.watch().map_err(|e| DriverError::Port {
             port: "camera".into(),
             message: format!("no frame to check the board is clear ({e}): the arm stops"),
         })?;

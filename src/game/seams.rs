@@ -20,6 +20,13 @@ use crate::robot::driver::ServoDriver;
 pub trait FrameSource {
     /// Takes the next frame into `out` (of the calibration's resolution).
     fn capture(&mut self, out: &mut RgbImage) -> Result<(), String>;
+    /// Takes the next frame for watching (the person's move, the safety
+    /// look), which nothing is verified by: a simulated camera may make it
+    /// more cheaply (redrawing only what moved). A real camera takes an
+    /// ordinary frame.
+    fn watch(&mut self, out: &mut RgbImage) -> Result<(), String> {
+        self.capture(out)
+    }
 }
 
 /// The table's time: sim time in the twin, wall time on hardware.

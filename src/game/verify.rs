@@ -143,7 +143,7 @@ impl Game {
                     }
                     // Where the stray piece stands, as the camera sees it.
                     let seen = self.lp.locate_pieces(&now);
-                    self.arm.aim_at_seen(seen);
+                    self.arm.aim_at_seen(&now, seen);
                     let script = self
                         .arm
                         .script_for_transfers(&[t])

@@ -31,18 +31,27 @@ pub struct FrameUniform {
     pub tint: [f32; 4],
 }
 
-/// GPU objects of the camera.
-pub struct Gpu {
-    device: wgpu::Device,
-    queue: wgpu::Queue,
-    pub adapter_info: wgpu::AdapterInfo,
-    pipeline: wgpu::RenderPipeline,
-    uniform: wgpu::Buffer,
-    bind_group: wgpu::BindGroup,
-    cube: (wgpu::Buffer, u32),
-    cylinder: (wgpu::Buffer, u32),
-    cube_instances: wgpu::Buffer,
-    cylinder_instances: wgpu::Buffer,
+/// What one draw shows: the frame's uniforms, the instances of each mesh,
+/// and the clear colour (linear light) behind them.
+pub struct DrawList<'a> {
+    pub uniform: &'a FrameUniform,
+    pub cubes: &'a [Instance],
+    pub cylinders: &'a [Instance],
+    pub background: [f64; 3],
+}
+
+/// A rectangle of the frame, pixels (x right, y down).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Region {
+    pub x: u32,
+    pub y: u32,
+    pub width: u32,
+    pub height: u32,
+}
+
+/// The render targets of one size: multisampled colour, resolve, depth and
+/// the readback buffer.
+struct Targets {
     msaa_view: Option<wgpu::TextureView>,
     resolve: wgpu::Texture,
     resolve_view: wgpu::TextureView,
@@ -50,7 +59,34 @@ pub struct Gpu {
     readback: wgpu::Buffer,
     width: u32,
     height: u32,
+    samples: u32,
     padded_row: u32,
+}
+
+/// Most target sizes kept for partial redraws (each a few MB at most).
+const MAX_PARTIAL_TARGETS: usize = 12;
+
+/// GPU objects of the camera.
+pub struct Gpu {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    pub adapter_info: wgpu::AdapterInfo,
+    pipeline: wgpu::RenderPipeline,
+    /// The pipeline of one sample per pixel, where `pipeline` has several.
+    single_sample: Option<wgpu::RenderPipeline>,
+    uniform: wgpu::Buffer,
+    bind_group: wgpu::BindGroup,
+    cube: (wgpu::Buffer, u32),
+    cylinder: (wgpu::Buffer, u32),
+    cube_instances: wgpu::Buffer,
+    cylinder_instances: wgpu::Buffer,
+    samples: u32,
+    /// The whole frame's targets.
+    full: Targets,
+    /// Targets of smaller regions, by size.
+    partial: Vec<Targets>,
+    width: u32,
+    height: u32,
 }
 
 /// Runs `f` with the process's standard error sent to /dev/null, unless
@@ -201,54 +237,59 @@ impl Gpu {
         });
         let vertex_attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
         let instance_attrs = wgpu::vertex_attr_array![2 => Float32x4, 3 => Float32x4, 4 => Float32x4, 5 => Float32x4, 6 => Float32x4, 7 => Float32x4];
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("scene"),
-            layout: Some(&layout),
-            vertex: wgpu::VertexState {
-                module: &shader,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &[
-                    Some(wgpu::VertexBufferLayout {
-                        array_stride: std::mem::size_of::<Vertex>() as u64,
-                        step_mode: wgpu::VertexStepMode::Vertex,
-                        attributes: &vertex_attrs,
-                    }),
-                    Some(wgpu::VertexBufferLayout {
-                        array_stride: std::mem::size_of::<Instance>() as u64,
-                        step_mode: wgpu::VertexStepMode::Instance,
-                        attributes: &instance_attrs,
-                    }),
-                ],
-            },
-            primitive: wgpu::PrimitiveState {
-                cull_mode: Some(wgpu::Face::Back),
-                ..Default::default()
-            },
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
-                depth_write_enabled: Some(true),
-                depth_compare: Some(wgpu::CompareFunction::Less),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: wgpu::MultisampleState {
-                count: samples,
-                ..Default::default()
-            },
-            fragment: Some(wgpu::FragmentState {
-                module: &shader,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &[Some(wgpu::ColorTargetState {
-                    format: COLOR_FORMAT,
-                    blend: None,
-                    write_mask: wgpu::ColorWrites::ALL,
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+        let pipeline = |samples: u32| {
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("scene"),
+                layout: Some(&layout),
+                vertex: wgpu::VertexState {
+                    module: &shader,
+                    entry_point: Some("vs_main"),
+                    compilation_options: Default::default(),
+                    buffers: &[
+                        Some(wgpu::VertexBufferLayout {
+                            array_stride: std::mem::size_of::<Vertex>() as u64,
+                            step_mode: wgpu::VertexStepMode::Vertex,
+                            attributes: &vertex_attrs,
+                        }),
+                        Some(wgpu::VertexBufferLayout {
+                            array_stride: std::mem::size_of::<Instance>() as u64,
+                            step_mode: wgpu::VertexStepMode::Instance,
+                            attributes: &instance_attrs,
+                        }),
+                    ],
+                },
+                primitive: wgpu::PrimitiveState {
+                    cull_mode: Some(wgpu::Face::Back),
+                    ..Default::default()
+                },
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: DEPTH_FORMAT,
+                    depth_write_enabled: Some(true),
+                    depth_compare: Some(wgpu::CompareFunction::Less),
+                    stencil: Default::default(),
+                    bias: Default::default(),
+                }),
+                multisample: wgpu::MultisampleState {
+                    count: samples,
+                    ..Default::default()
+                },
+                fragment: Some(wgpu::FragmentState {
+                    module: &shader,
+                    entry_point: Some("fs_main"),
+                    compilation_options: Default::default(),
+                    targets: &[Some(wgpu::ColorTargetState {
+                        format: COLOR_FORMAT,
+                        blend: None,
+                        write_mask: wgpu::ColorWrites::ALL,
+                    })],
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        // Partial redraws of watching frames are drawn without multisampling.
+        let single_sample = (samples > 1).then(|| pipeline(1));
+        let pipeline = pipeline(samples);
         let mesh_buffer = |label: &str, v: &[Vertex]| {
             (
                 device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -271,6 +312,190 @@ impl Gpu {
         };
         let cube_instances = instances("cube instances");
         let cylinder_instances = instances("cylinder instances");
+        let full = Targets::new(&device, width, height, samples);
+        Ok(Gpu {
+            device,
+            queue,
+            adapter_info,
+            pipeline,
+            single_sample,
+            uniform,
+            bind_group,
+            cube,
+            cylinder,
+            cube_instances,
+            cylinder_instances,
+            samples,
+            full,
+            partial: Vec::new(),
+            width,
+            height,
+        })
+    }
+
+    /// Draws the instances over `region` of the frame and writes that part
+    /// of the RGB image `rgb` (the whole frame's width × height × 3).
+    /// `uniform.view_proj` must map the region onto the whole clip space
+    /// (see [`crop_to`]); a region of the frame's size is the whole frame.
+    pub fn draw(
+        &mut self,
+        list: DrawList<'_>,
+        region: Region,
+        antialiased: bool,
+        rgb: &mut [u8],
+    ) -> Result<(), RenderError> {
+        let DrawList {
+            uniform,
+            cubes,
+            cylinders,
+            background,
+        } = list;
+        if cubes.len() > MAX_INSTANCES || cylinders.len() > MAX_INSTANCES {
+            return Err(RenderError::TooManyObjects(
+                cubes.len().max(cylinders.len()),
+            ));
+        }
+        let whole = (region.width, region.height) == (self.width, self.height);
+        let (pipeline, samples) = match (&self.single_sample, antialiased) {
+            (Some(single), false) => (single, 1),
+            _ => (&self.pipeline, self.samples),
+        };
+        if region.x + region.width > self.width
+            || region.y + region.height > self.height
+            || region.width == 0
+            || region.height == 0
+            || rgb.len() != (self.width * self.height * 3) as usize
+        {
+            return Err(RenderError::Device(format!(
+                "region {region:?} does not fit a {}×{} frame",
+                self.width, self.height
+            )));
+        }
+        let fits =
+            |t: &Targets| (t.width, t.height, t.samples) == (region.width, region.height, samples);
+        let targets = if whole && samples == self.samples {
+            &self.full
+        } else {
+            if !self.partial.iter().any(fits) {
+                if self.partial.len() >= MAX_PARTIAL_TARGETS {
+                    self.partial.clear();
+                }
+                self.partial.push(Targets::new(
+                    &self.device,
+                    region.width,
+                    region.height,
+                    samples,
+                ));
+            }
+            self.partial.iter().find(|t| fits(t)).unwrap_or(&self.full)
+        };
+        self.queue
+            .write_buffer(&self.uniform, 0, bytemuck::bytes_of(uniform));
+        self.queue
+            .write_buffer(&self.cube_instances, 0, bytemuck::cast_slice(cubes));
+        self.queue
+            .write_buffer(&self.cylinder_instances, 0, bytemuck::cast_slice(cylinders));
+        let mut enc = self.device.create_command_encoder(&Default::default());
+        {
+            let (view, resolve_target) = match &targets.msaa_view {
+                Some(msaa) => (msaa, Some(&targets.resolve_view)),
+                None => (&targets.resolve_view, None),
+            };
+            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("scene"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view,
+                    depth_slice: None,
+                    resolve_target,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color {
+                            r: background[0],
+                            g: background[1],
+                            b: background[2],
+                            a: 1.0,
+                        }),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &targets.depth_view,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Discard,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(pipeline);
+            pass.set_bind_group(0, &self.bind_group, &[]);
+            // Pieces first: they are nearest the camera.
+            pass.set_vertex_buffer(0, self.cylinder.0.slice(..));
+            pass.set_vertex_buffer(1, self.cylinder_instances.slice(..));
+            pass.draw(0..self.cylinder.1, 0..cylinders.len() as u32);
+            pass.set_vertex_buffer(0, self.cube.0.slice(..));
+            pass.set_vertex_buffer(1, self.cube_instances.slice(..));
+            pass.draw(0..self.cube.1, 0..cubes.len() as u32);
+        }
+        enc.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture: &targets.resolve,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &targets.readback,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(targets.padded_row),
+                    rows_per_image: Some(targets.height),
+                },
+            },
+            wgpu::Extent3d {
+                width: targets.width,
+                height: targets.height,
+                depth_or_array_layers: 1,
+            },
+        );
+        self.queue.submit([enc.finish()]);
+        let slice = targets.readback.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| RenderError::Device(e.to_string()))?;
+        rx.recv()
+            .map_err(|e| RenderError::Device(e.to_string()))?
+            .map_err(|e| RenderError::Device(e.to_string()))?;
+        {
+            let data = slice
+                .get_mapped_range()
+                .map_err(|e| RenderError::Device(e.to_string()))?;
+            let (frame_row, x0) = (self.width as usize * 3, region.x as usize * 3);
+            for (y, row) in data
+                .chunks_exact(targets.padded_row as usize)
+                .take(targets.height as usize)
+                .enumerate()
+            {
+                let start = (region.y as usize + y) * frame_row + x0;
+                let out = &mut rgb[start..start + region.width as usize * 3];
+                for (o, px) in out.chunks_exact_mut(3).zip(row.chunks_exact(4)) {
+                    o.copy_from_slice(&px[..3]);
+                }
+            }
+        }
+        targets.readback.unmap();
+        Ok(())
+    }
+}
+
+impl Targets {
+    fn new(device: &wgpu::Device, width: u32, height: u32, samples: u32) -> Targets {
         let size = wgpu::Extent3d {
             width,
             height,
@@ -319,17 +544,8 @@ impl Gpu {
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        Ok(Gpu {
-            device,
-            queue,
-            adapter_info,
-            pipeline,
-            uniform,
-            bind_group,
-            cube,
-            cylinder,
-            cube_instances,
-            cylinder_instances,
+        Targets {
+            samples,
             msaa_view,
             resolve,
             resolve_view,
@@ -338,123 +554,24 @@ impl Gpu {
             width,
             height,
             padded_row,
-        })
+        }
     }
+}
 
-    /// Draws the instances and writes the RGB image into `rgb` (width × height × 3).
-    pub fn draw(
-        &mut self,
-        uniform: &FrameUniform,
-        cubes: &[Instance],
-        cylinders: &[Instance],
-        background: [f64; 3],
-        rgb: &mut [u8],
-    ) -> Result<(), RenderError> {
-        if cubes.len() > MAX_INSTANCES || cylinders.len() > MAX_INSTANCES {
-            return Err(RenderError::TooManyObjects(
-                cubes.len().max(cylinders.len()),
-            ));
-        }
-        self.queue
-            .write_buffer(&self.uniform, 0, bytemuck::bytes_of(uniform));
-        self.queue
-            .write_buffer(&self.cube_instances, 0, bytemuck::cast_slice(cubes));
-        self.queue
-            .write_buffer(&self.cylinder_instances, 0, bytemuck::cast_slice(cylinders));
-        let mut enc = self.device.create_command_encoder(&Default::default());
-        {
-            let (view, resolve_target) = match &self.msaa_view {
-                Some(msaa) => (msaa, Some(&self.resolve_view)),
-                None => (&self.resolve_view, None),
-            };
-            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("scene"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view,
-                    depth_slice: None,
-                    resolve_target,
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color {
-                            r: background[0],
-                            g: background[1],
-                            b: background[2],
-                            a: 1.0,
-                        }),
-                        store: wgpu::StoreOp::Store,
-                    },
-                })],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &self.depth_view,
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(1.0),
-                        store: wgpu::StoreOp::Discard,
-                    }),
-                    stencil_ops: None,
-                }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_pipeline(&self.pipeline);
-            pass.set_bind_group(0, &self.bind_group, &[]);
-            // Pieces first: they are nearest the camera.
-            pass.set_vertex_buffer(0, self.cylinder.0.slice(..));
-            pass.set_vertex_buffer(1, self.cylinder_instances.slice(..));
-            pass.draw(0..self.cylinder.1, 0..cylinders.len() as u32);
-            pass.set_vertex_buffer(0, self.cube.0.slice(..));
-            pass.set_vertex_buffer(1, self.cube_instances.slice(..));
-            pass.draw(0..self.cube.1, 0..cubes.len() as u32);
-        }
-        enc.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo {
-                texture: &self.resolve,
-                mip_level: 0,
-                origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
-            },
-            wgpu::TexelCopyBufferInfo {
-                buffer: &self.readback,
-                layout: wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(self.padded_row),
-                    rows_per_image: Some(self.height),
-                },
-            },
-            wgpu::Extent3d {
-                width: self.width,
-                height: self.height,
-                depth_or_array_layers: 1,
-            },
-        );
-        self.queue.submit([enc.finish()]);
-        let slice = self.readback.slice(..);
-        let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
-        self.device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| RenderError::Device(e.to_string()))?;
-        rx.recv()
-            .map_err(|e| RenderError::Device(e.to_string()))?
-            .map_err(|e| RenderError::Device(e.to_string()))?;
-        {
-            let data = slice
-                .get_mapped_range()
-                .map_err(|e| RenderError::Device(e.to_string()))?;
-            let w = self.width as usize;
-            for (y, row) in data
-                .chunks_exact(self.padded_row as usize)
-                .take(self.height as usize)
-                .enumerate()
-            {
-                let out = &mut rgb[y * w * 3..(y + 1) * w * 3];
-                for (o, px) in out.chunks_exact_mut(3).zip(row.chunks_exact(4)) {
-                    o.copy_from_slice(&px[..3]);
-                }
-            }
-        }
-        self.readback.unmap();
-        Ok(())
-    }
+/// clip ← clip: maps `region` of a `width` × `height` frame onto the whole
+/// of clip space, so that a target of the region's size shows exactly
+/// those pixels of the frame.
+pub fn crop_to(region: Region, width: u32, height: u32) -> nalgebra::Matrix4<f64> {
+    let (w, h) = (width as f64, height as f64);
+    let (rw, rh) = (region.width as f64, region.height as f64);
+    let (x0, y0) = (region.x as f64, region.y as f64);
+    let (a, c) = (w / rw, h / rh);
+    #[rustfmt::skip]
+    let m = nalgebra::Matrix4::new(
+        a, 0.0, 0.0, (w - 2.0 * x0) / rw - 1.0,
+        0.0, c, 0.0, 1.0 - c + 2.0 * y0 / rh,
+        0.0, 0.0, 1.0, 0.0,
+        0.0, 0.0, 0.0, 1.0,
+    );
+    m
 }

@@ -34,6 +34,7 @@ pub mod camera;
 mod gpu;
 pub mod mesh;
 mod post;
+mod reuse;
 
 use image::RgbImage;
 use nalgebra::{Matrix4, Quaternion, Translation3, UnitQuaternion};
@@ -41,7 +42,7 @@ use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 
 pub use camera::CameraModel;
-use gpu::{FrameUniform, Gpu, Instance};
+use gpu::{FrameUniform, Gpu, Instance, Region};
 
 use crate::scene::{Camera as CameraSpec, Lights, Randomization, Scene};
 use crate::sim::world::{Visual, VisualShape};
@@ -74,6 +75,8 @@ pub struct Camera {
     cubes: Vec<Instance>,
     cylinders: Vec<Instance>,
     post: post::PostProcess,
+    /// The last watching frame at the nominal pose and light (`watch_into`).
+    kept: Option<reuse::KeptFrame>,
 }
 
 /// The per-frame random draws.
@@ -106,6 +109,7 @@ impl Camera {
             cubes: Vec::with_capacity(gpu::MAX_INSTANCES),
             cylinders: Vec::with_capacity(gpu::MAX_INSTANCES),
             post: post::PostProcess::new(w, h, &scene.randomization),
+            kept: None,
         })
     }
 
@@ -183,6 +187,87 @@ impl Camera {
         r
     }
 
+    /// Takes the next frame for watching (the person's move, the safety
+    /// look). With `camera.incremental_watch` (the default) only what moved
+    /// since the last watching frame is redrawn, at the camera's nominal
+    /// pose and light; the kept frame is then resampled to this frame's
+    /// jittered pose (the homography of the board plane: the jitter's
+    /// rotation exactly, its sub-millimetre shift to within 0.05 px for
+    /// anything on the board), given this frame's light gain, exposure and
+    /// white balance, and the sensor's effects. Otherwise a full frame.
+    ///
+    /// # Errors
+    /// A device failure.
+    pub fn watch_into(&mut self, world: &World, out: &mut RgbImage) -> Result<(), RenderError> {
+        if !self.spec.incremental_watch {
+            return self.capture_into(world, out);
+        }
+        let index = self.frames_taken;
+        self.frames_taken += 1;
+        let mut visuals = std::mem::take(&mut self.visuals);
+        world.visuals_into(&mut visuals);
+        let r = self.watch_visuals(&visuals, index, out);
+        self.visuals = visuals;
+        r
+    }
+
+    /// [`Camera::watch_into`] of a list of visuals as frame `index`.
+    fn watch_visuals(
+        &mut self,
+        visuals: &[Visual],
+        index: u64,
+        out: &mut RgbImage,
+    ) -> Result<(), RenderError> {
+        let (w, h) = (self.spec.resolution[0], self.spec.resolution[1]);
+        let d = self.draws(index);
+        let nominal = CameraModel::new(&self.spec, [0.0; 3], [0.0; 3]);
+        let mut kept = self
+            .kept
+            .take()
+            .unwrap_or_else(|| reuse::KeptFrame::new(w, h));
+        let redrawn = match kept.stale_regions(&nominal, visuals) {
+            None => self.draw(
+                visuals,
+                &nominal,
+                Light::NOMINAL,
+                Region::whole(w, h),
+                true,
+                &mut kept.rgb,
+            ),
+            // What moved is redrawn without anti-aliasing (its edges in
+            // motion, as a camera's exposure would blur them anyway).
+            Some(regions) => regions.into_iter().try_for_each(|region| {
+                self.draw(
+                    visuals,
+                    &nominal,
+                    Light::NOMINAL,
+                    region,
+                    false,
+                    &mut kept.rgb,
+                )
+            }),
+        };
+        // On an error the kept frame is dropped: the next one starts afresh.
+        redrawn?;
+        kept.visuals.clear();
+        kept.visuals.extend_from_slice(visuals);
+        if out.dimensions() != (w, h) {
+            *out = RgbImage::new(w, h);
+        }
+        let jittered = CameraModel::new(&self.spec, d.jitter_mm, d.jitter_rad);
+        reuse::develop(
+            &kept.rgb,
+            w as usize,
+            h as usize,
+            &reuse::source_from_frame(&nominal, &jittered),
+            Light::of(&d).gains(),
+            out.as_mut(),
+        );
+        self.kept = Some(kept);
+        self.post.apply(out.as_mut(), d.noise_seed);
+        Ok(())
+    }
+
     /// Renders a list of visuals as frame `index`.
     pub fn render_visuals(
         &mut self,
@@ -192,6 +277,33 @@ impl Camera {
     ) -> Result<(), RenderError> {
         let d = self.draws(index);
         let model = CameraModel::new(&self.spec, d.jitter_mm, d.jitter_rad);
+        let (w, h) = (self.spec.resolution[0], self.spec.resolution[1]);
+        if out.dimensions() != (w, h) {
+            *out = RgbImage::new(w, h);
+        }
+        self.draw(
+            visuals,
+            &model,
+            Light::of(&d),
+            Region::whole(w, h),
+            true,
+            out.as_mut(),
+        )?;
+        self.post.apply(out.as_mut(), d.noise_seed);
+        Ok(())
+    }
+
+    /// Draws `visuals` seen by `model` in `light` over `region` of the
+    /// frame `rgb` (sRGB, before the sensor's effects).
+    fn draw(
+        &mut self,
+        visuals: &[Visual],
+        model: &CameraModel,
+        light: Light,
+        region: Region,
+        antialiased: bool,
+        rgb: &mut [u8],
+    ) -> Result<(), RenderError> {
         self.cubes.clear();
         self.cylinders.clear();
         let l = &self.lights;
@@ -201,17 +313,17 @@ impl Camera {
         // top face: then it is the clear colour, shaded as the shader would,
         // not a full-screen layer of samples every later surface overdraws.
         let (background, visuals) = match visuals.split_first() {
-            Some((far, rest)) if fills_view(&model, far) => {
+            Some((far, rest)) if fills_view(model, far) => {
                 let n = far.pose.rotation * rapier3d::math::Vector::Z;
                 let n = nalgebra::Vector3::new(n.x as f64, n.y as f64, n.z as f64);
-                let diffuse = n.dot(&-dir).max(0.0) * l.intensity * d.light_gain;
-                let shade = l.ambient * d.light_gain + diffuse;
+                let diffuse = n.dot(&-dir).max(0.0) * l.intensity * light.gain;
+                let shade = l.ambient * light.gain + diffuse;
                 let c = |k: usize| {
                     srgb_to_linear(far.rgb[k] as f64 / 255.0)
                         * shade
                         * l.color[k]
-                        * d.exposure
-                        * d.white_balance[k]
+                        * light.exposure
+                        * light.white_balance[k]
                 };
                 ([c(0), c(1), c(2)], rest)
             }
@@ -219,7 +331,13 @@ impl Camera {
         };
         // Front to back (last visuals are nearest: hand, arm, pieces, squares,
         // board, table), so early depth rejection saves most of the overdraw.
+        let whole =
+            (region.width, region.height) == (self.spec.resolution[0], self.spec.resolution[1]);
         for v in visuals.iter().rev() {
+            // A part of the frame draws only what can cover it.
+            if !whole && !reuse::covers(model, v, region) {
+                continue;
+            }
             let (scale, list) = match v.shape {
                 VisualShape::Cuboid { half } => ([half.x, half.y, half.z], &mut self.cubes),
                 VisualShape::Cylinder {
@@ -244,35 +362,75 @@ impl Camera {
                 scale: [s_mm[0] as f32, s_mm[1] as f32, s_mm[2] as f32, 0.0],
             });
         }
-        let gain = d.light_gain * d.exposure;
+        let (w, h) = (self.spec.resolution[0], self.spec.resolution[1]);
         let uniform = FrameUniform {
-            view_proj: to_cols(&model.clip_from_board()),
+            view_proj: to_cols(&(gpu::crop_to(region, w, h) * model.clip_from_board())),
             light: [
                 dir.x as f32,
                 dir.y as f32,
                 dir.z as f32,
-                (l.intensity * d.light_gain) as f32,
+                (l.intensity * light.gain) as f32,
             ],
             tint: [
-                (l.color[0] * d.exposure * d.white_balance[0]) as f32,
-                (l.color[1] * d.exposure * d.white_balance[1]) as f32,
-                (l.color[2] * d.exposure * d.white_balance[2]) as f32,
-                (l.ambient * gain / d.exposure) as f32,
+                (l.color[0] * light.exposure * light.white_balance[0]) as f32,
+                (l.color[1] * light.exposure * light.white_balance[1]) as f32,
+                (l.color[2] * light.exposure * light.white_balance[2]) as f32,
+                (l.ambient * light.gain) as f32,
             ],
         };
-        let (w, h) = (self.spec.resolution[0], self.spec.resolution[1]);
-        if out.dimensions() != (w, h) {
-            *out = RgbImage::new(w, h);
-        }
         self.gpu.draw(
-            &uniform,
-            &self.cubes,
-            &self.cylinders,
-            background,
-            out.as_mut(),
-        )?;
-        self.post.apply(out.as_mut(), d.noise_seed);
-        Ok(())
+            gpu::DrawList {
+                uniform: &uniform,
+                cubes: &self.cubes,
+                cylinders: &self.cylinders,
+                background,
+            },
+            region,
+            antialiased,
+            rgb,
+        )
+    }
+}
+
+/// One frame's light: the lamp's gain, the exposure and the white balance.
+/// Every shaded value is linear in each, so a frame drawn in
+/// [`Light::NOMINAL`] takes another frame's light by [`Light::gains`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Light {
+    gain: f64,
+    exposure: f64,
+    white_balance: [f64; 3],
+}
+
+impl Light {
+    const NOMINAL: Light = Light {
+        gain: 1.0,
+        exposure: 1.0,
+        white_balance: [1.0; 3],
+    };
+
+    fn of(d: &FrameDraws) -> Light {
+        Light {
+            gain: d.light_gain,
+            exposure: d.exposure,
+            white_balance: d.white_balance,
+        }
+    }
+
+    /// Linear-light factor of each channel relative to the nominal light.
+    fn gains(&self) -> [f64; 3] {
+        self.white_balance.map(|wb| self.gain * self.exposure * wb)
+    }
+}
+
+impl Region {
+    fn whole(width: u32, height: u32) -> Region {
+        Region {
+            x: 0,
+            y: 0,
+            width,
+            height,
+        }
     }
 }
 

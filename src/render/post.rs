@@ -9,8 +9,8 @@ pub struct PostProcess {
     noise_sigma: f64,
     /// For each output pixel, the source pixel (x, y) of the distorted lens.
     distortion: Option<Vec<[f32; 2]>>,
-    /// Gaussian noise samples of the scene's sigma, in 8-bit levels, read at a
-    /// per-frame offset and stride.
+    /// Gaussian noise samples of the scene's sigma, in 8-bit levels, read
+    /// from a per-frame offset.
     noise_table: Vec<i16>,
     /// Normalised 1-D Gaussian kernel.
     kernel: Vec<f32>,
@@ -86,15 +86,20 @@ impl PostProcess {
             self.blur(rgb);
         }
         if self.noise_sigma > 0.0 {
-            // A fixed table of Gaussian samples, read from a per-frame offset with a
-            // per-frame odd stride: a different, deterministic pattern every frame.
+            // A fixed table of Gaussian samples read from a per-frame offset
+            // (wrapping): a different, deterministic pattern every frame, in
+            // contiguous runs the compiler vectorises.
             let table = &self.noise_table;
-            let mask = table.len() - 1;
-            let mut idx = (noise_seed as usize) & mask;
-            let stride = ((noise_seed >> 32) as usize | 1) & mask;
-            for v in rgb.iter_mut() {
-                *v = (*v as i16 + table[idx]).clamp(0, 255) as u8;
-                idx = (idx + stride) & mask;
+            let mut at = (noise_seed as usize) & (table.len() - 1);
+            let mut rest = &mut rgb[..];
+            while !rest.is_empty() {
+                let n = rest.len().min(table.len() - at);
+                let (run, tail) = rest.split_at_mut(n);
+                for (v, d) in run.iter_mut().zip(&table[at..at + n]) {
+                    *v = (*v as i16 + *d).clamp(0, 255) as u8;
+                }
+                rest = tail;
+                at = 0;
             }
         }
     }

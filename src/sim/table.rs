@@ -83,6 +83,11 @@ impl FrameSource for TwinTable {
             .capture_into(&self.world, out)
             .map_err(|e| e.to_string())
     }
+    fn watch(&mut self, out: &mut RgbImage) -> Result<(), String> {
+        self.camera
+            .watch_into(&self.world, out)
+            .map_err(|e| e.to_string())
+    }
 }
 
 impl Clock for TwinTable {

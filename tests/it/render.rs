@@ -288,3 +288,185 @@ fn a_table_filling_the_view_is_the_clear_colour_and_looks_the_same() {
         "the board is drawn: {inside:?}"
     );
 }
+
+/// The shift (px) that best carries `a` onto `b` inside a window
+/// [x0, y0, x1, y1]: least squares over the brightness gradient of `a`
+/// (valid for shifts well under a pixel).
+fn shift_between(a: &RgbImage, b: &RgbImage, window: [u32; 4]) -> [f64; 2] {
+    let lum = |img: &RgbImage, x: u32, y: u32| {
+        let p = img.get_pixel(x, y).0;
+        (p[0] as f64 + p[1] as f64 + p[2] as f64) / 3.0
+    };
+    let (mut sxx, mut sxy, mut syy, mut sxt, mut syt) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for y in window[1].max(1)..window[3].min(a.height() - 1) {
+        for x in window[0].max(1)..window[2].min(a.width() - 1) {
+            let gx = (lum(a, x + 1, y) - lum(a, x - 1, y)) / 2.0;
+            let gy = (lum(a, x, y + 1) - lum(a, x, y - 1)) / 2.0;
+            if gx.abs() + gy.abs() < 5.0 {
+                continue;
+            }
+            // b(p) = a(p − d) ≈ a(p) − g·d
+            let dt = lum(a, x, y) - lum(b, x, y);
+            sxx += gx * gx;
+            sxy += gx * gy;
+            syy += gy * gy;
+            sxt += gx * dt;
+            syt += gy * dt;
+        }
+    }
+    let det = sxx * syy - sxy * sxy;
+    assert!(det > 0.0, "no edges in {window:?}");
+    [(syy * sxt - sxy * syt) / det, (sxx * syt - sxy * sxt) / det]
+}
+
+#[test]
+fn a_watching_frame_has_its_own_jitter_and_light() {
+    let mut scene = clean(default_scene());
+    scene.randomization.camera_jitter_deg = 0.3;
+    scene.randomization.camera_jitter_mm = 1.0;
+    scene.randomization.light_intensity = 0.1;
+    scene.randomization.exposure = 0.1;
+    scene.randomization.white_balance = 0.05;
+    let (Some(mut watching), Some(mut full)) = (camera(&scene), camera(&scene)) else {
+        return;
+    };
+    let world = settled(&scene, &Board::default());
+    let (mut w, mut f) = (RgbImage::new(640, 480), RgbImage::new(640, 480));
+    let nominal = model(&scene);
+    let mut jitter: f64 = 0.0;
+    for index in 0..4 {
+        watching.watch_into(&world, &mut w).unwrap();
+        full.capture_into(&world, &mut f).unwrap();
+        // Each quarter of the frame: the watching frame lies where the
+        // full frame does, to a small fraction of a pixel.
+        for window in [
+            [0, 0, 320, 240],
+            [320, 0, 640, 240],
+            [0, 240, 320, 480],
+            [320, 240, 640, 480],
+        ] {
+            let d = shift_between(&f, &w, window);
+            assert!(
+                d[0].hypot(d[1]) < 0.1,
+                "frame {index}, window {window:?}: the watching frame is {d:?} px off the full frame"
+            );
+        }
+        let m = full.model_for_frame(index);
+        let c = frames::square_center_mm(&scene, 0, 0);
+        let (p, q) = (
+            m.project([c[0], c[1], 0.0]).unwrap(),
+            nominal.project([c[0], c[1], 0.0]).unwrap(),
+        );
+        jitter = jitter.max((p[0] - q[0]).hypot(p[1] - q[1]));
+        // The light: a square's middle, channel by channel.
+        let c = frames::square_center_mm(&scene, 3, 4);
+        let p = m.project([c[0], c[1], 0.0]).unwrap();
+        let (a, b) = (
+            w.get_pixel(p[0] as u32, p[1] as u32).0,
+            f.get_pixel(p[0] as u32, p[1] as u32).0,
+        );
+        for ch in 0..3 {
+            assert!(
+                a[ch].abs_diff(b[ch]) <= 2,
+                "frame {index}: light {a:?} in the watching frame, {b:?} in the full frame"
+            );
+        }
+    }
+    assert!(
+        jitter > 2.0,
+        "the jitter moved a1 by only {jitter:.2} px: the test shows nothing"
+    );
+}
+
+#[test]
+fn a_watching_frame_redraws_what_moved_and_only_that() {
+    let scene = clean(default_scene());
+    let (Some(mut watching), Some(mut full)) = (camera(&scene), camera(&scene)) else {
+        return;
+    };
+    let mut world = settled(&scene, &Board::default());
+    let (mut w, mut f) = (RgbImage::new(640, 480), RgbImage::new(640, 480));
+    watching.watch_into(&world, &mut w).unwrap();
+    full.capture_into(&world, &mut f).unwrap();
+    assert!(w == f, "the first watching frame is a full frame");
+    let before_visuals = world.visuals();
+    let i = world.piece_on(shakmaty::Square::E2).unwrap();
+    let (before, _) = world.piece_pose_mm(i);
+    world.nudge_piece(i, [0.0, 12.0]);
+    world.settle(2.0);
+    let (after, _) = world.piece_pose_mm(i);
+    assert!(
+        (after[1] - before[1]).abs() > 8.0,
+        "the pawn did not move: {after:?}"
+    );
+    watching.watch_into(&world, &mut w).unwrap();
+    full.capture_into(&world, &mut f).unwrap();
+    let m = model(&scene);
+    // The outlines (from above) of every visual that moved: the pawn, and
+    // whatever rocked a little meanwhile; widened by the steps a redrawn
+    // region is rounded to (64 × 48 px), inside which still things are
+    // drawn again too.
+    let boxes: Vec<[f64; 4]> = before_visuals
+        .iter()
+        .zip(world.visuals())
+        .filter(|(a, b)| a.pose != b.pose)
+        .flat_map(|(a, b)| [*a, b])
+        .map(|v| outline(&m, &v))
+        .collect();
+    assert!(!boxes.is_empty(), "nothing moved");
+    let near = |x: u32, y: u32| {
+        let (x, y) = (x as f64 + 0.5, y as f64 + 0.5);
+        boxes
+            .iter()
+            .any(|b| x >= b[0] - 66.0 && x <= b[2] + 66.0 && y >= b[1] - 50.0 && y <= b[3] + 50.0)
+    };
+    let top = world.pieces[i].height_mm;
+    let mut inside = 0;
+    for (x, y, p) in w.enumerate_pixels() {
+        let q = f.get_pixel(x, y);
+        if (0..3).any(|c| p[c].abs_diff(q[c]) > 0) {
+            assert!(
+                near(x, y),
+                "({x}, {y}) changed away from what moved: {p:?} vs {q:?}"
+            );
+            inside += 1;
+        }
+    }
+    // Only edges differ (what moved, and what stands in its region, is
+    // drawn without anti-aliasing): a piece's outline is about 90 px long.
+    let moved = boxes.len() / 2;
+    assert!(
+        inside <= 250 * moved,
+        "{inside} pixels differ where {moved} visuals moved"
+    );
+    let p = m.project([after[0], after[1], top]).unwrap();
+    let colour = scene.pieces.rgb(shakmaty::Color::White);
+    let got = w.get_pixel(p[0] as u32, p[1] as u32).0;
+    assert!(
+        (0..3).all(|c| got[c].abs_diff(f.get_pixel(p[0] as u32, p[1] as u32)[c]) <= 2),
+        "the pawn's top in the watching frame: {got:?} (its colour {colour:?})"
+    );
+}
+
+/// The pixel box a visual can cover seen by `m`: its 8 corners projected.
+fn outline(m: &CameraModel, v: &marineblue::sim::world::Visual) -> [f64; 4] {
+    use marineblue::sim::world::VisualShape;
+    let half = match v.shape {
+        VisualShape::Cuboid { half } => [half.x, half.y, half.z],
+        VisualShape::Cylinder {
+            radius,
+            half_height,
+        } => [radius, radius, half_height],
+    };
+    let mut b = [f64::MAX, f64::MAX, f64::MIN, f64::MIN];
+    for k in 0..8 {
+        let s = |bit: usize, h: f32| if k & bit == 0 { -h } else { h };
+        let local = rapier3d::math::Vector::new(s(1, half[0]), s(2, half[1]), s(4, half[2]));
+        let p = v.pose * local;
+        let [x, y] = m
+            .project([p.x as f64 * 1e3, p.y as f64 * 1e3, p.z as f64 * 1e3])
+            .unwrap();
+        b = [b[0].min(x), b[1].min(y), b[2].max(x), b[3].max(y)];
+    }
+    b
+}

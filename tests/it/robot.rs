@@ -262,7 +262,7 @@ fn the_grasp_aims_where_vision_sees_the_piece() {
                     .unwrap();
                 let e = (seen.offset_mm[0] - d[0]).hypot(seen.offset_mm[1] - d[1]);
                 assert!(e < 1.0, "{d:?}: seen at {:?}", seen.offset_mm);
-                arm.aim_at_seen(spots.iter().map(|s| (s.square, s.offset_mm)));
+                arm.aim_at_seen(pos.board(), spots.iter().map(|s| (s.square, s.offset_mm)));
             }
             {
                 let mut drv = SimDriver::new(&mut world);
@@ -309,6 +309,7 @@ fn the_robot_checks_its_own_clearance_along_each_step() {
         let mut arm = RobotArm::new(&scene, cal.clone());
         // As if the camera had located every piece on its centre.
         arm.aim_at_seen(
+            pos.board(),
             pos.board()
                 .occupied()
                 .into_iter()

@@ -1,0 +1,394 @@
+//! Watching frames from a kept frame: the last watching frame, drawn at the
+//! camera's nominal pose and light, is redrawn only where a visual moved,
+//! then developed into this frame: resampled to its jittered pose and
+//! given its light.
+//!
+//! Nothing the shader draws reaches outside a visual's own outline (no
+//! shadows, no reflections), so a visual that moved changes only the pixels
+//! of its outline before and after; the table, board and resting pieces
+//! keep theirs.
+
+use nalgebra::{Matrix3, Point3, Vector3};
+
+use super::camera::CameraModel;
+use super::gpu::Region;
+use crate::sim::world::{Visual, VisualShape};
+
+/// A move smaller than this changes no pixel worth redrawing, mm (0.01 px).
+const STILL_MM: f64 = 0.01;
+/// A turn smaller than this likewise (quaternion components).
+const STILL_ROTATION: f32 = 1e-6;
+/// Pixels added around an outline: the anti-aliased edge and rounding.
+const MARGIN_PX: f64 = 2.0;
+/// Region sizes are rounded up to these steps, pixels, so that a few
+/// target sizes serve every redraw.
+const STEP_PX: [u32; 2] = [64, 48];
+/// Above this share of the frame, one whole redraw is cheaper than parts.
+const MOST_OF_THE_FRAME: f64 = 0.5;
+
+/// The kept frame: sRGB pixels at the nominal pose and light, and the
+/// visuals they show.
+pub struct KeptFrame {
+    pub rgb: Vec<u8>,
+    pub visuals: Vec<Visual>,
+    width: u32,
+    height: u32,
+}
+
+impl KeptFrame {
+    /// An empty kept frame: the first watching frame draws it whole.
+    pub fn new(width: u32, height: u32) -> KeptFrame {
+        KeptFrame {
+            rgb: vec![0; width as usize * height as usize * 3],
+            visuals: Vec::new(),
+            width,
+            height,
+        }
+    }
+
+    /// The regions to redraw so that the kept frame shows `now`; `None`:
+    /// redraw it whole (the first frame, visuals added or removed, a
+    /// visual behind the camera, or most of the frame changed).
+    pub fn stale_regions(&self, model: &CameraModel, now: &[Visual]) -> Option<Vec<Region>> {
+        if self.visuals.len() != now.len() {
+            return None;
+        }
+        let mut boxes: Vec<[f64; 4]> = Vec::new();
+        for (was, is) in self.visuals.iter().zip(now) {
+            if was.shape != is.shape || was.rgb != is.rgb {
+                return None;
+            }
+            if still(was, is) {
+                continue;
+            }
+            for v in [was, is] {
+                if let Some(b) = outline(model, v)? {
+                    boxes.push(b);
+                }
+            }
+        }
+        let boxes = merged(boxes);
+        let frame = self.width as f64 * self.height as f64;
+        let area: f64 = boxes.iter().map(|b| (b[2] - b[0]) * (b[3] - b[1])).sum();
+        if area > MOST_OF_THE_FRAME * frame {
+            return None;
+        }
+        Some(
+            boxes
+                .iter()
+                .map(|b| region_of(b, self.width, self.height))
+                .collect(),
+        )
+    }
+}
+
+/// Whether a visual stands where it stood (to 0.01 mm, 1e-6 of a turn).
+fn still(was: &Visual, is: &Visual) -> bool {
+    let (a, b) = (was.pose.translation, is.pose.translation);
+    let moved_mm = ((a.x - b.x) as f64)
+        .hypot((a.y - b.y) as f64)
+        .hypot((a.z - b.z) as f64)
+        * 1e3;
+    let (p, q) = (was.pose.rotation, is.pose.rotation);
+    let turned = [(p.x - q.x), (p.y - q.y), (p.z - q.z), (p.w - q.w)]
+        .iter()
+        .any(|d| d.abs() > STILL_ROTATION);
+    moved_mm < STILL_MM && !turned
+}
+
+/// The pixel box [x0, y0, x1, y1] a visual can cover, its margin
+/// included and clipped to the frame; `Some(None)` off the frame, `None`
+/// when part of it is behind the camera.
+fn outline(model: &CameraModel, v: &Visual) -> Option<Option<[f64; 4]>> {
+    let half = match v.shape {
+        VisualShape::Cuboid { half } => [half.x, half.y, half.z],
+        VisualShape::Cylinder {
+            radius,
+            half_height,
+        } => [radius, radius, half_height],
+    }
+    .map(|h| h as f64 * 1e3);
+    let pose = super::board_from_visual_mm(v);
+    let mut b = [
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NEG_INFINITY,
+    ];
+    for k in 0..8 {
+        let sign = |bit: usize| if k & bit == 0 { -1.0 } else { 1.0 };
+        let p = pose * Point3::new(sign(1) * half[0], sign(2) * half[1], sign(4) * half[2]);
+        let [x, y] = model.project([p.x, p.y, p.z])?;
+        b = [b[0].min(x), b[1].min(y), b[2].max(x), b[3].max(y)];
+    }
+    let (w, h) = (model.width as f64, model.height as f64);
+    let b = [
+        (b[0] - MARGIN_PX).floor().max(0.0),
+        (b[1] - MARGIN_PX).floor().max(0.0),
+        (b[2] + MARGIN_PX).ceil().min(w),
+        (b[3] + MARGIN_PX).ceil().min(h),
+    ];
+    Some((b[0] < b[2] && b[1] < b[3]).then_some(b))
+}
+
+/// Whether a visual can cover any pixel of `region` (one partly behind
+/// the camera is taken to).
+pub fn covers(model: &CameraModel, v: &Visual, region: Region) -> bool {
+    match outline(model, v) {
+        None => true,
+        Some(None) => false,
+        Some(Some(b)) => {
+            b[0] < (region.x + region.width) as f64
+                && b[2] > region.x as f64
+                && b[1] < (region.y + region.height) as f64
+                && b[3] > region.y as f64
+        }
+    }
+}
+
+/// Boxes merged until none overlaps another, or would cost less drawn as one.
+fn merged(mut boxes: Vec<[f64; 4]>) -> Vec<[f64; 4]> {
+    let area = |b: &[f64; 4]| (b[2] - b[0]) * (b[3] - b[1]);
+    let union = |a: &[f64; 4], b: &[f64; 4]| {
+        [
+            a[0].min(b[0]),
+            a[1].min(b[1]),
+            a[2].max(b[2]),
+            a[3].max(b[3]),
+        ]
+    };
+    'again: loop {
+        for i in 0..boxes.len() {
+            for j in i + 1..boxes.len() {
+                let u = union(&boxes[i], &boxes[j]);
+                // Each redraw has a fixed cost of about 25,000 px of region
+                // (lavapipe, 2 cores).
+                if area(&u) <= area(&boxes[i]) + area(&boxes[j]) + 25_000.0 {
+                    boxes[i] = u;
+                    boxes.swap_remove(j);
+                    continue 'again;
+                }
+            }
+        }
+        return boxes;
+    }
+}
+
+/// The region drawn for a box: its size rounded up to [`STEP_PX`], moved
+/// back inside the frame where the rounding took it past an edge.
+fn region_of(b: &[f64; 4], width: u32, height: u32) -> Region {
+    let fit = |lo: f64, hi: f64, step: u32, size: u32| {
+        let len = ((hi - lo) as u32)
+            .div_ceil(step)
+            .saturating_mul(step)
+            .min(size);
+        let start = (lo as u32).min(size - len);
+        (start, len)
+    };
+    let (x, w) = fit(b[0], b[2], STEP_PX[0], width);
+    let (y, h) = fit(b[1], b[3], STEP_PX[1], height);
+    Region {
+        x,
+        y,
+        width: w,
+        height: h,
+    }
+}
+
+/// pixel ← board plane z = 0 (mm) of a camera model, homogeneous.
+fn pixel_from_board_plane(model: &CameraModel) -> Matrix3<f64> {
+    let m = model.clip_from_board();
+    let (w, h) = (model.width as f64, model.height as f64);
+    let clip = Matrix3::from_rows(
+        &[
+            m.fixed_view::<1, 4>(0, 0).into_owned(),
+            m.fixed_view::<1, 4>(1, 0).into_owned(),
+            m.fixed_view::<1, 4>(3, 0).into_owned(),
+        ]
+        .map(|r| nalgebra::RowVector3::new(r[0], r[1], r[3])),
+    );
+    #[rustfmt::skip]
+    let to_pixels = Matrix3::new(
+        w / 2.0, 0.0, w / 2.0,
+        0.0, -h / 2.0, h / 2.0,
+        0.0, 0.0, 1.0,
+    );
+    to_pixels * clip
+}
+
+/// The kept frame's pixel ← this frame's pixel: the homography the board
+/// plane induces between the nominal and the jittered camera. Exact for
+/// the jitter's rotation at any depth; its shift of a fraction of a
+/// millimetre moves what stands 50 mm above the board by 0.05 px at most.
+pub fn source_from_frame(nominal: &CameraModel, jittered: &CameraModel) -> Matrix3<f64> {
+    let frame = pixel_from_board_plane(jittered);
+    match frame.try_inverse() {
+        Some(inv) => pixel_from_board_plane(nominal) * inv,
+        None => Matrix3::identity(),
+    }
+}
+
+/// Writes this frame into `out` from the kept frame `kept` (both sRGB,
+/// `width` × `height` × 3): each pixel bilinearly resampled where
+/// `source_from_frame` puts it (edges clamped), each channel's light scaled
+/// by `gains` in linear light.
+pub fn develop(
+    kept: &[u8],
+    width: usize,
+    height: usize,
+    source_from_frame: &Matrix3<f64>,
+    gains: [f64; 3],
+    out: &mut [u8],
+) {
+    let levels = gains.map(level_table);
+    let identity = (source_from_frame - Matrix3::identity()).abs().max() < 1e-9;
+    if identity {
+        for (o, k) in out.chunks_exact_mut(3).zip(kept.chunks_exact(3)) {
+            for c in 0..3 {
+                o[c] = levels[c][k[c] as usize];
+            }
+        }
+        return;
+    }
+    let row = width * 3;
+    // The source of a pixel, in 1/16 px (weights of 1/16: every sum of
+    // the filter fits 16 bits; the shift is exact to 1/32 px).
+    let at = |x: f64, y: f64| {
+        let p = source_from_frame * Vector3::new(x + 0.5, y + 0.5, 1.0);
+        (
+            ((p.x / p.z - 0.5) * 16.0).round() as i64,
+            ((p.y / p.z - 0.5) * 16.0).round() as i64,
+        )
+    };
+    let mut mixed = [0u16; SEGMENT * 3];
+    for (y, out_row) in out.chunks_exact_mut(row).enumerate().take(height) {
+        for (s, out_seg) in out_row.chunks_mut(SEGMENT * 3).enumerate() {
+            let n = out_seg.len() / 3;
+            let x = s * SEGMENT;
+            // One shift for the segment, taken at its middle: a jitter of
+            // 0.1° turns the frame by 0.03 px across half a segment.
+            let (sx, sy) = at((x + n / 2) as f64, y as f64);
+            let (ix, iy) = ((sx >> 4) - (n / 2) as i64, sy >> 4);
+            let (fx, fy) = ((sx & 15) as u16, (sy & 15) as u16);
+            let inside =
+                ix >= 0 && iy >= 0 && ix + n as i64 + 1 < width as i64 && iy + 1 < height as i64;
+            let mixed = &mut mixed[..n * 3];
+            if inside {
+                // A fixed 2 × 2 filter over contiguous bytes.
+                let start = iy as usize * row + ix as usize * 3;
+                let top = &kept[start..start + (n + 1) * 3];
+                let bottom = &kept[start + row..start + row + (n + 1) * 3];
+                for (i, m) in mixed.iter_mut().enumerate() {
+                    let t = top[i] as u16 * (16 - fx) + top[i + 3] as u16 * fx;
+                    let b = bottom[i] as u16 * (16 - fx) + bottom[i + 3] as u16 * fx;
+                    *m = (t * (16 - fy) + b * fy + 128) >> 8;
+                }
+            } else {
+                // At the frame's edges: each tap clamped into the frame.
+                let clamp_x = |v: i64| v.clamp(0, width as i64 - 1) as usize;
+                let clamp_y = |v: i64| v.clamp(0, height as i64 - 1) as usize;
+                let (y0, y1) = (clamp_y(iy), clamp_y(iy + 1));
+                for k in 0..n {
+                    let (x0, x1) = (clamp_x(ix + k as i64), clamp_x(ix + k as i64 + 1));
+                    for c in 0..3 {
+                        let p = |x: usize, y: usize| kept[y * row + x * 3 + c] as u16;
+                        let t = p(x0, y0) * (16 - fx) + p(x1, y0) * fx;
+                        let b = p(x0, y1) * (16 - fx) + p(x1, y1) * fx;
+                        mixed[k * 3 + c] = (t * (16 - fy) + b * fy + 128) >> 8;
+                    }
+                }
+            }
+            for (o, m) in out_seg.chunks_exact_mut(3).zip(mixed.chunks_exact(3)) {
+                for c in 0..3 {
+                    o[c] = levels[c][(m[c] as usize).min(255)];
+                }
+            }
+        }
+    }
+}
+
+/// Pixels that share one sub-pixel shift in [`develop`].
+const SEGMENT: usize = 16;
+
+/// sRGB level ← sRGB level with its linear light scaled by `gain`.
+fn level_table(gain: f64) -> [u8; 256] {
+    let mut t = [0u8; 256];
+    for (v, out) in t.iter_mut().enumerate() {
+        let linear = super::srgb_to_linear(v as f64 / 255.0) * gain;
+        *out = (linear_to_srgb(linear.clamp(0.0, 1.0)) * 255.0).round() as u8;
+    }
+    t
+}
+
+fn linear_to_srgb(c: f64) -> f64 {
+    if c <= 0.003_130_8 {
+        c * 12.92
+    } else {
+        1.055 * c.powf(1.0 / 2.4) - 0.055
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_nominal_light_keeps_every_level() {
+        let t = level_table(1.0);
+        assert!(t.iter().enumerate().all(|(v, &o)| v == o as usize));
+    }
+
+    #[test]
+    fn a_shift_of_whole_pixels_moves_the_kept_frame_and_clamps_its_edge() {
+        let (w, h) = (40usize, 6usize);
+        let kept: Vec<u8> = (0..w * h * 3).map(|i| (i * 37 % 251) as u8).collect();
+        let mut out = vec![0u8; kept.len()];
+        #[rustfmt::skip]
+        let shift = Matrix3::new(
+            1.0, 0.0, 2.0,
+            0.0, 1.0, 1.0,
+            0.0, 0.0, 1.0,
+        );
+        develop(&kept, w, h, &shift, [1.0; 3], &mut out);
+        for y in 0..h {
+            for x in 0..w {
+                let (sx, sy) = ((x + 2).min(w - 1), (y + 1).min(h - 1));
+                for c in 0..3 {
+                    assert_eq!(
+                        out[(y * w + x) * 3 + c],
+                        kept[(sy * w + sx) * 3 + c],
+                        "({x}, {y}) channel {c}"
+                    );
+                }
+            }
+        }
+        // Half a pixel: the mean of the two neighbours; a gain brightens.
+        let flat: Vec<u8> = (0..w * h)
+            .flat_map(|i| [(i % w * 4) as u8, 100, 100])
+            .collect();
+        let half = Matrix3::new(1.0, 0.0, 0.5, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0);
+        develop(&flat, w, h, &half, [1.0, 1.2, 1.0], &mut out);
+        assert_eq!(out[10 * 3], 42, "between 40 and 44");
+        assert!(out[10 * 3 + 1] > 100 && out[10 * 3 + 2] == 100);
+    }
+
+    #[test]
+    fn regions_are_rounded_to_their_steps_inside_the_frame() {
+        let r = region_of(&[600.0, 460.0, 640.0, 480.0], 640, 480);
+        assert_eq!((r.width, r.height), (64, 48));
+        assert_eq!((r.x + r.width, r.y + r.height), (640, 480));
+        let r = region_of(&[0.0, 0.0, 639.0, 479.0], 640, 480);
+        assert_eq!((r.x, r.y, r.width, r.height), (0, 0, 640, 480));
+    }
+
+    #[test]
+    fn boxes_that_overlap_are_drawn_as_one() {
+        let m = merged(vec![
+            [0.0, 0.0, 50.0, 50.0],
+            [40.0, 40.0, 90.0, 90.0],
+            [400.0, 300.0, 500.0, 400.0],
+        ]);
+        assert_eq!(m.len(), 2);
+        assert!(m.contains(&[0.0, 0.0, 90.0, 90.0]));
+    }
+}
