@@ -231,7 +231,7 @@ pub fn source_from_frame(nominal: &CameraModel, jittered: &CameraModel) -> Matri
 /// Writes this frame into `out` from the kept frame `kept` (both sRGB,
 /// `width` × `height` × 3): each pixel bilinearly resampled where
 /// `source_from_frame` puts it (edges clamped), each channel's light scaled
-/// by `gains` in linear light.
+/// by `gains` in linear light (see [`level_scale`]).
 pub fn develop(
     kept: &[u8],
     width: usize,
@@ -240,67 +240,59 @@ pub fn develop(
     gains: [f64; 3],
     out: &mut [u8],
 ) {
-    let levels = gains.map(level_table);
-    let identity = (source_from_frame - Matrix3::identity()).abs().max() < 1e-9;
-    if identity {
-        for (o, k) in out.chunks_exact_mut(3).zip(kept.chunks_exact(3)) {
-            for c in 0..3 {
-                o[c] = levels[c][k[c] as usize];
-            }
-        }
-        return;
-    }
     let row = width * 3;
+    // Each byte's scale, repeating every pixel, for a whole segment.
+    let scale = gains.map(level_scale);
+    let mut scales = [0u16; SEGMENT * 3];
+    for (i, m) in scales.iter_mut().enumerate() {
+        *m = scale[i % 3];
+    }
     // The source of a pixel, in 1/16 px (weights of 1/16: every sum of
     // the filter fits 16 bits; the shift is exact to 1/32 px).
     let at = |x: f64, y: f64| {
         let p = source_from_frame * Vector3::new(x + 0.5, y + 0.5, 1.0);
-        (
-            ((p.x / p.z - 0.5) * 16.0).round() as i64,
-            ((p.y / p.z - 0.5) * 16.0).round() as i64,
-        )
+        // Rounded by truncating from above zero (f64::round is a library
+        // call here): sources lie within ±2^16 px.
+        const OFFSET: f64 = (1u64 << 20) as f64;
+        let sixteenths = |v: f64| ((v - 0.5) * 16.0 + OFFSET + 0.5) as i64 - (1 << 20);
+        (sixteenths(p.x / p.z), sixteenths(p.y / p.z))
     };
-    let mut mixed = [0u16; SEGMENT * 3];
     for (y, out_row) in out.chunks_exact_mut(row).enumerate().take(height) {
         for (s, out_seg) in out_row.chunks_mut(SEGMENT * 3).enumerate() {
             let n = out_seg.len() / 3;
             let x = s * SEGMENT;
             // One shift for the segment, taken at its middle: a jitter of
-            // 0.1° turns the frame by 0.03 px across half a segment.
+            // 0.1° turns the frame by 0.03 px across half a segment (16 px).
             let (sx, sy) = at((x + n / 2) as f64, y as f64);
             let (ix, iy) = ((sx >> 4) - (n / 2) as i64, sy >> 4);
             let (fx, fy) = ((sx & 15) as u16, (sy & 15) as u16);
             let inside =
                 ix >= 0 && iy >= 0 && ix + n as i64 + 1 < width as i64 && iy + 1 < height as i64;
-            let mixed = &mut mixed[..n * 3];
             if inside {
-                // A fixed 2 × 2 filter over contiguous bytes.
+                // A fixed 2 × 2 filter over contiguous bytes, then the
+                // light's scale: both vectorise.
                 let start = iy as usize * row + ix as usize * 3;
                 let top = &kept[start..start + (n + 1) * 3];
                 let bottom = &kept[start + row..start + row + (n + 1) * 3];
-                for (i, m) in mixed.iter_mut().enumerate() {
-                    let t = top[i] as u16 * (16 - fx) + top[i + 3] as u16 * fx;
-                    let b = bottom[i] as u16 * (16 - fx) + bottom[i + 3] as u16 * fx;
-                    *m = (t * (16 - fy) + b * fy + 128) >> 8;
+                let (top_next, bottom_next) = (&top[3..], &bottom[3..]);
+                for (i, o) in out_seg.iter_mut().enumerate() {
+                    let t = top[i] as u16 * (16 - fx) + top_next[i] as u16 * fx;
+                    let b = bottom[i] as u16 * (16 - fx) + bottom_next[i] as u16 * fx;
+                    *o = scaled(t * (16 - fy) + b * fy, scales[i]);
                 }
             } else {
                 // At the frame's edges: each tap clamped into the frame.
                 let clamp_x = |v: i64| v.clamp(0, width as i64 - 1) as usize;
                 let clamp_y = |v: i64| v.clamp(0, height as i64 - 1) as usize;
                 let (y0, y1) = (clamp_y(iy), clamp_y(iy + 1));
-                for k in 0..n {
+                for (k, o) in out_seg.chunks_exact_mut(3).enumerate() {
                     let (x0, x1) = (clamp_x(ix + k as i64), clamp_x(ix + k as i64 + 1));
-                    for c in 0..3 {
+                    for (c, o) in o.iter_mut().enumerate() {
                         let p = |x: usize, y: usize| kept[y * row + x * 3 + c] as u16;
                         let t = p(x0, y0) * (16 - fx) + p(x1, y0) * fx;
                         let b = p(x0, y1) * (16 - fx) + p(x1, y1) * fx;
-                        mixed[k * 3 + c] = (t * (16 - fy) + b * fy + 128) >> 8;
+                        *o = scaled(t * (16 - fy) + b * fy, scale[c]);
                     }
-                }
-            }
-            for (o, m) in out_seg.chunks_exact_mut(3).zip(mixed.chunks_exact(3)) {
-                for c in 0..3 {
-                    o[c] = levels[c][(m[c] as usize).min(255)];
                 }
             }
         }
@@ -308,18 +300,30 @@ pub fn develop(
 }
 
 /// Pixels that share one sub-pixel shift in [`develop`].
-const SEGMENT: usize = 16;
+const SEGMENT: usize = 32;
 
-/// sRGB level ← sRGB level with its linear light scaled by `gain`.
-fn level_table(gain: f64) -> [u8; 256] {
-    let mut t = [0u8; 256];
-    for (v, out) in t.iter_mut().enumerate() {
-        let linear = super::srgb_to_linear(v as f64 / 255.0) * gain;
-        *out = (linear_to_srgb(linear.clamp(0.0, 1.0)) * 255.0).round() as u8;
-    }
-    t
+/// An sRGB level × 256 (the filter's sum), scaled by a [`level_scale`].
+#[inline]
+fn scaled(level_x256: u16, scale: u16) -> u8 {
+    // (level × 256 × scale / 2^16 = level × gain × 128) / 128, rounded.
+    let v = ((level_x256 as u32 * scale as u32) >> 16) as u16;
+    ((v + 64) >> 7).min(255) as u8
 }
 
+/// The factor on sRGB levels (in 1/2^15) that scales their linear light
+/// by `gain`: sRGB is a power law of 2.2 to within a level (its linear toe
+/// below level 10 aside), so the factor is `gain^(1/2.2)`. For the gains
+/// of a frame's light (±20 %) the result is within 2 levels of the exact
+/// transfer everywhere and within 1 above level 50
+/// (`tests::the_light_scale_follows_srgb`).
+fn level_scale(gain: f64) -> u16 {
+    (gain.max(0.0).powf(1.0 / 2.2) * 32768.0)
+        .round()
+        .min(u16::MAX as f64) as u16
+}
+
+/// sRGB → linear light, and back.
+#[cfg(test)]
 fn linear_to_srgb(c: f64) -> f64 {
     if c <= 0.003_130_8 {
         c * 12.92
@@ -334,8 +338,25 @@ mod tests {
 
     #[test]
     fn the_nominal_light_keeps_every_level() {
-        let t = level_table(1.0);
-        assert!(t.iter().enumerate().all(|(v, &o)| v == o as usize));
+        let one = level_scale(1.0);
+        assert!((0..=255u16).all(|v| scaled(v * 256, one) as u16 == v));
+    }
+
+    #[test]
+    fn the_light_scale_follows_srgb() {
+        for gain in [0.8, 0.9, 0.95, 1.05, 1.1, 1.2] {
+            let m = level_scale(gain);
+            for v in 0..=255u16 {
+                let linear = crate::render::srgb_to_linear(v as f64 / 255.0) * gain;
+                let exact = (linear_to_srgb(linear.min(1.0)) * 255.0).round() as i32;
+                let got = scaled(v * 256, m) as i32;
+                let allowed = if v > 50 { 1 } else { 2 };
+                assert!(
+                    (got - exact).abs() <= allowed,
+                    "gain {gain}, level {v}: {got}, exact {exact}"
+                );
+            }
+        }
     }
 
     #[test]
