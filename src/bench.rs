@@ -70,6 +70,9 @@ pub struct BenchReport {
     /// Robot moves after which the board was not the game's (each ends
     /// that game's run).
     pub real_game_failed_moves: usize,
+    /// Games cut short by the person's own slip (their hand knocked or
+    /// dropped one of their pieces): not counted as the robot's.
+    pub real_game_hand_slips: usize,
     /// The default `play` game (built-in engines, robot Black), wall seconds.
     pub game_wall_s: Option<f64>,
     /// Its simulated seconds per wall second.
@@ -188,6 +191,7 @@ pub fn run(scene: &Scene, scene_path: &std::path::Path) -> Result<BenchReport, S
         real_game_max_neighbour_disturbance_mm: Some(real.max_neighbour_mm),
         real_game_knocked_over: real.knocked_over,
         real_game_failed_moves: real.failed,
+        real_game_hand_slips: real.hand_slips,
         game_wall_s: Some(g.wall_seconds),
         game_sim_to_wall: Some(g.sim_to_wall),
         game_plies: g.plies,
@@ -435,8 +439,12 @@ pub struct Placement {
     pub mean_mm: f64,
     pub p95_mm: f64,
     pub max_neighbour_mm: f64,
+    /// Pieces knocked over by the robot (the person's own slips not counted).
     pub knocked_over: usize,
     pub failed: usize,
+    /// Games cut short by the person's own slip: their hand knocked or
+    /// dropped a piece (the rest of that game is not measured).
+    pub hand_slips: usize,
 }
 
 impl Placement {
@@ -564,6 +572,7 @@ pub fn placement(scene: &Scene, n: usize) -> Result<Placement, String> {
         max_neighbour_mm: max_nb,
         knocked_over: world.knocked_over(),
         failed,
+        hand_slips: 0,
     })
 }
 
@@ -590,8 +599,11 @@ pub fn placement_in_games(scene: &Scene) -> Result<Placement, String> {
     let cal = crate::rig::calibrate_robot(scene, scene.seed).map_err(|e| e.to_string())?;
     let games = crate::pgn::parse(REGRESSION_PGN).map_err(|e| e.to_string())?;
     let (mut errs, mut failed, mut max_nb, mut knocked) = (Vec::new(), 0usize, 0.0f64, 0usize);
+    let mut hand_slips = 0;
     for (g, game) in games.iter().enumerate() {
         for robot in [Color::White, Color::Black] {
+            // Knocked over when the person's own slip ended the game.
+            let mut knocked_before_slip = None;
             let mut arm = crate::rig::RobotArm::new(scene, cal.clone());
             let mut pos = game.start.clone();
             let seed = scene.seed ^ ((g as u64) << 8 | robot as u64);
@@ -601,6 +613,7 @@ pub fn placement_in_games(scene: &Scene) -> Result<Placement, String> {
                 let board = pos.board().clone();
                 if pos.turn() != robot {
                     arm.note_other_move(&board, mv);
+                    let knocked_before = world.knocked_over();
                     if !world.hand_play(mv) {
                         failed += 1;
                         break;
@@ -610,6 +623,16 @@ pub fn placement_in_games(scene: &Scene) -> Result<Placement, String> {
                     pos.play_unchecked(*mv);
                     if world.true_board() != *pos.board() {
                         // The hand's own slip: not the robot's figure; this run ends.
+                        if std::env::var_os("MARINEBLUE_DEBUG").is_some() {
+                            eprintln!(
+                                "game {} robot {robot:?}: the hand slipped playing {mv}: board {} expected {}",
+                                g + 1,
+                                world.true_board(),
+                                pos.board()
+                            );
+                        }
+                        hand_slips += 1;
+                        knocked_before_slip = Some(knocked_before);
                         break;
                     }
                     continue;
@@ -663,7 +686,7 @@ pub fn placement_in_games(scene: &Scene) -> Result<Placement, String> {
                     errs.push(world.offset_from_square_mm(i, placed));
                 }
             }
-            knocked += world.knocked_over();
+            knocked += knocked_before_slip.unwrap_or_else(|| world.knocked_over());
         }
     }
     let (max, mean, p95) = spread(&mut errs);
@@ -675,6 +698,7 @@ pub fn placement_in_games(scene: &Scene) -> Result<Placement, String> {
         max_neighbour_mm: max_nb,
         knocked_over: knocked,
         failed,
+        hand_slips,
     })
 }
 

@@ -352,19 +352,57 @@ impl RobotCalibration {
         Some(u)
     }
 
-    /// Units for a joint angle of servo `i` when it comes from `current`:
-    /// the up-map if that means moving up, else the down-map.
-    pub fn units_directional(&self, i: usize, angle_deg: f64, current: i32) -> Option<i32> {
-        let up = self.maps[i].units_for(angle_deg)?;
-        if up >= current {
-            return Some(up);
+    /// Units for a joint angle of servo `i` standing at `current` units
+    /// with its joint believed at `believed_deg`: turning up takes the up
+    /// map, turning down the down map (the same units when the joint is
+    /// there already).
+    ///
+    /// The belief is the calibrated maps' play ([`Self::joint_after`]): a
+    /// servo that reverses turns its joint only once it has crossed its
+    /// dead band and gear play. Choosing by comparing units across the two
+    /// maps instead flips maps on every step smaller than that hysteresis
+    /// (a vertical step of a few millimetres): the servo then reverses
+    /// inside its play at each step and the tip zig-zags.
+    pub fn units_directional(
+        &self,
+        i: usize,
+        angle_deg: f64,
+        current: i32,
+        believed_deg: f64,
+    ) -> Option<i32> {
+        let up_map = &self.maps[i];
+        let down_map = self.maps_down.get(i).unwrap_or(up_map);
+        let rising = up_map.angle_deg(current as f64 + 1.0) >= up_map.angle_deg(current as f64);
+        if angle_deg == believed_deg {
+            return Some(current);
         }
-        let down = self
-            .maps_down
-            .get(i)
-            .unwrap_or(&self.maps[i])
-            .units_for(angle_deg)?;
-        Some(if down <= current { down } else { up })
+        let units_up = (angle_deg > believed_deg) == rising;
+        let u = if units_up { up_map } else { down_map }.units_for(angle_deg)?;
+        // Within the play (or rounding): the servo stays where it is.
+        Some(if units_up {
+            u.max(current)
+        } else {
+            u.min(current)
+        })
+    }
+
+    /// Where robot control believes servo `i`'s joint is after a move from
+    /// `from` to `to` units, having been at `believed_deg`: the play
+    /// between the up and the down map — rising units turn the joint only
+    /// once the up map passes it, falling ones once the down map does.
+    pub fn joint_after(&self, i: usize, from: i32, to: i32, believed_deg: f64) -> f64 {
+        let up_map = &self.maps[i];
+        let down_map = self.maps_down.get(i).unwrap_or(up_map);
+        let (lo, hi) = {
+            let (a, b) = (up_map.angle_deg(to as f64), down_map.angle_deg(to as f64));
+            (a.min(b), a.max(b))
+        };
+        if to == from {
+            believed_deg
+        } else {
+            // The joint ends inside [lo, hi], as near its belief as it can.
+            believed_deg.clamp(lo, hi)
+        }
     }
 
     /// A board-frame point (mm, from the board's drawing) in the robot frame.
@@ -603,6 +641,39 @@ mod tests {
         assert!((back[0] - b[0]).abs() < 1e-9 && (back[1] - b[1]).abs() < 1e-9);
         cal.robot_from_board = [1.0, 2.0, 0.0, 2.0, 4.0, 0.0];
         assert_eq!(cal.board_point([1.0, 1.0]), None);
+    }
+
+    /// Servo 1 with 2° of play: from below it reaches 1° less than the
+    /// datasheet's 80° per 1400 units, from above 1° more.
+    fn calibration_with_play() -> RobotCalibration {
+        let mut cal = sample_calibration();
+        cal.maps[0].coefficients[0] = -1.0;
+        cal.maps_down[0].coefficients[0] = 1.0;
+        cal
+    }
+
+    #[test]
+    fn a_small_step_on_down_takes_the_down_map() {
+        let cal = calibration_with_play();
+        // Came down to 700 units: the joint stands at 41°.
+        let (u, believed) = (700, 41.0);
+        // 0.5° lower (less than the 2° of play): on down, by the down map
+        // (comparing units across the maps would have chosen the up map,
+        // a move up inside the play that leaves the joint where it is).
+        let target = 40.5;
+        let v = cal.units_directional(0, target, u, believed).unwrap();
+        assert!(v < u, "{v} units: not a move down");
+        assert!((cal.maps_down[0].angle_deg(v as f64) - target).abs() < 0.06);
+        assert!((cal.joint_after(0, u, v, believed) - target).abs() < 0.06);
+        // 0.5° higher: the servo must cross its play, up by the up map.
+        let v = cal.units_directional(0, 41.5, u, believed).unwrap();
+        assert!((cal.maps[0].angle_deg(v as f64) - 41.5).abs() < 0.06);
+        assert!(
+            v as f64 - u as f64 > 1.9 / 80.0 * 1400.0,
+            "{v}: not across the play"
+        );
+        // A move up smaller than the play leaves the joint where it was.
+        assert_eq!(cal.joint_after(0, u, u + 10, believed), believed);
     }
 
     fn sample_calibration() -> RobotCalibration {

@@ -74,6 +74,9 @@ pub struct CommandLayer {
     arm: ArmModel,
     /// Last targets sent, units (servos 1–5).
     pub targets: [i32; 5],
+    /// Where robot control believes each servo's joint stands, degrees
+    /// (the calibrated maps' play: [`RobotCalibration::joint_after`]).
+    believed_deg: [f64; 5],
     over: Option<([f64; 2], f64, f64, Elbow)>,
     /// The last script's targets after each move it sent, with the index of
     /// the step that sent it (for the clearance sweep).
@@ -99,10 +102,13 @@ impl CommandLayer {
         start_units: [i32; 5],
     ) -> CommandLayer {
         let arm = calibration.arm_model();
+        let believed_deg =
+            std::array::from_fn(|i| calibration.maps[i].angle_deg(start_units[i] as f64));
         CommandLayer {
             calibration,
             gripper,
             arm,
+            believed_deg,
             targets: start_units,
             over: None,
             trace: Vec::new(),
@@ -121,9 +127,17 @@ impl CommandLayer {
         let angle = (opening_mm - g.opening_at_zero_deg_mm) / g.opening_mm_per_deg;
         let u = self
             .calibration
-            .units_directional(4, angle, self.targets[4])
+            .units_directional(4, angle, self.targets[4], self.believed_deg[4])
             .unwrap_or(0);
         u.clamp(self.calibration.min_units[4], self.calibration.max_units[4])
+    }
+
+    /// Servo `i` is sent to `units`: the belief of its joint follows.
+    fn moved(&mut self, i: usize, units: i32) {
+        self.believed_deg[i] =
+            self.calibration
+                .joint_after(i, self.targets[i], units, self.believed_deg[i]);
+        self.targets[i] = units;
     }
 
     fn emit_move(&mut self, out: &mut String, units: [i32; 4]) {
@@ -133,7 +147,9 @@ impl CommandLayer {
             units[0], units[1], units[2], units[3]
         );
         let _ = writeln!(out, "pause 0");
-        self.targets[..4].copy_from_slice(&units);
+        for (i, u) in units.into_iter().enumerate() {
+            self.moved(i, u);
+        }
         self.trace.push((self.step, self.targets));
     }
 
@@ -166,7 +182,7 @@ impl CommandLayer {
         for (i, slot) in u.iter_mut().enumerate() {
             *slot = self
                 .calibration
-                .units_directional(i, s.joints_deg[i], self.targets[i])
+                .units_directional(i, s.joints_deg[i], self.targets[i], self.believed_deg[i])
                 .ok_or_else(|| fail("servo map not invertible".into()))?;
         }
         Ok(u)
@@ -191,13 +207,13 @@ impl CommandLayer {
                         .unwrap_or(self.gripper.open_margin_mm);
                     let u = self.gripper_units(self.gripper.open_mm.min(diameter_mm + margin));
                     let _ = writeln!(out, "move 5 to {u}\npause 2");
-                    self.targets[4] = u;
+                    self.moved(4, u);
                     self.trace.push((index, self.targets));
                 }
                 Step::Close { diameter_mm } => {
                     let u = self.gripper_units((diameter_mm - self.gripper.squeeze_mm).max(0.0));
                     let _ = writeln!(out, "move 5 to {u}\npause 2");
-                    self.targets[4] = u;
+                    self.moved(4, u);
                     self.trace.push((index, self.targets));
                 }
                 Step::Over {

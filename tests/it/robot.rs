@@ -212,7 +212,10 @@ fn a_board_turned_on_the_table_leaves_the_graveyards_and_reserve_where_the_robot
     let scene = marineblue::scene::Scene::load(&repo_path("scenes/shifted-camera.toml"))
         .expect("scene loads");
     let p = marineblue::bench::placement_in_games(&scene).unwrap();
-    assert!(p.moves >= 400, "{p:?}");
+    // The person's own slip (their hand knocking one of their pieces) ends
+    // that game's run: not the robot's figure, but counted, and rare.
+    assert!(p.hand_slips <= 1, "{p:?}");
+    assert!(p.moves >= 390, "{p:?}");
     assert_eq!((p.failed, p.knocked_over), (0, 0), "{p:?}");
     assert!(p.max_mm < 3.0, "{p:?}");
 }
