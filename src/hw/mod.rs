@@ -2,7 +2,7 @@
 //! controller port and a person, with the wall clock — the same seams the
 //! twin implements, so the same loop plays on it.
 //!
-//! - [`camera`]: `file:`, `dir:`, `http://` frame sources, [`v4l2`] a webcam;
+//! - [`camera`]: `file:`, `dir:`, `http://` frame sources, `v4l2` a webcam;
 //! - [`port`]: `serial:PATH[:PROTOCOL][:BAUD]`, `record:FILE`, `print`;
 //! - [`person`]: the person at the terminal.
 //!

@@ -9,6 +9,10 @@
 //! blur, sensor noise) comes from the scene's `randomization` table; each
 //! frame's randomness derives from (seed, frame index) only, so runs repeat.
 //!
+//! Frames taken only to watch ([`Camera::watch_into`]) redraw just what
+//! moved since the last one, into a frame kept at the nominal pose and
+//! light, and develop it into the frame's own pose and light (`reuse`).
+//!
 //! ```no_run
 //! use marineblue::{render::Camera, scene::Scene, sim::World};
 //! let scene = Scene::default_scene();

@@ -115,7 +115,7 @@ pub const MIN_CHECKER_SCORE: f64 = 0.3;
 
 /// Finds the frame's outer corners: the paper's search over the whole
 /// image where what it finds shows the checker pattern inside, else the
-/// best of the dark regions by shape ([`corners_by_shape`]). Once found by
+/// best of the dark regions by shape (`corners_by_shape`). Once found by
 /// shape, the next frame is searched first where the board was.
 ///
 /// `frame_ratio` is the frame's width in squares.

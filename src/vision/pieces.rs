@@ -233,7 +233,7 @@ struct Candidate {
 
 /// The centroid (board frame, squares) and size of the blob of `class`
 /// pixels nearest `seed` (board frame), 4-connected, within
-/// [`REACH_SQUARES`] of it and nearer to it than to any of `rivals` (board
+/// `REACH_SQUARES` of it and nearer to it than to any of `rivals` (board
 /// frame: the centres of touching blobs of the same colour).
 pub fn blob_centroid<C: PixelClasses>(
     map: &mut C,
