@@ -274,12 +274,7 @@ pub fn develop(
                 let start = iy as usize * row + ix as usize * 3;
                 let top = &kept[start..start + (n + 1) * 3];
                 let bottom = &kept[start + row..start + row + (n + 1) * 3];
-                let (top_next, bottom_next) = (&top[3..], &bottom[3..]);
-                for (i, o) in out_seg.iter_mut().enumerate() {
-                    let t = top[i] as u16 * (16 - fx) + top_next[i] as u16 * fx;
-                    let b = bottom[i] as u16 * (16 - fx) + bottom_next[i] as u16 * fx;
-                    *o = scaled(t * (16 - fy) + b * fy, scales[i]);
-                }
+                filter(top, bottom, [fx, fy], &scales, out_seg);
             } else {
                 // At the frame's edges: each tap clamped into the frame.
                 let clamp_x = |v: i64| v.clamp(0, width as i64 - 1) as usize;
@@ -296,6 +291,38 @@ pub fn develop(
                 }
             }
         }
+    }
+}
+
+/// The 2 × 2 filter of a segment: `out[i]` from `top[i]`, `top[i + 3]`,
+/// `bottom[i]`, `bottom[i + 3]` with weights in 1/16, then each byte's
+/// light scale. With AVX2 where the processor has it (twice the lanes).
+fn filter(top: &[u8], bottom: &[u8], f: [u16; 2], scales: &[u16], out: &mut [u8]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the processor has AVX2 (checked just above).
+        unsafe { filter_avx2(top, bottom, f, scales, out) };
+        return;
+    }
+    filter_any(top, bottom, f, scales, out);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn filter_avx2(top: &[u8], bottom: &[u8], f: [u16; 2], scales: &[u16], out: &mut [u8]) {
+    filter_any(top, bottom, f, scales, out);
+}
+
+#[inline(always)]
+fn filter_any(top: &[u8], bottom: &[u8], [fx, fy]: [u16; 2], scales: &[u16], out: &mut [u8]) {
+    let n = out.len();
+    let (top, top_next) = (&top[..n], &top[3..n + 3]);
+    let (bottom, bottom_next) = (&bottom[..n], &bottom[3..n + 3]);
+    let scales = &scales[..n];
+    for i in 0..n {
+        let t = top[i] as u16 * (16 - fx) + top_next[i] as u16 * fx;
+        let b = bottom[i] as u16 * (16 - fx) + bottom_next[i] as u16 * fx;
+        out[i] = scaled(t * (16 - fy) + b * fy, scales[i]);
     }
 }
 
