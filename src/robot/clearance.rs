@@ -9,7 +9,7 @@
 
 use parry3d::math::{Pose, Rotation, Vector};
 use parry3d::query;
-use parry3d::shape::{Cuboid, Cylinder};
+use parry3d::shape::{Cuboid, Cylinder, Shape};
 
 use super::kinematics::ArmModel;
 
@@ -152,7 +152,13 @@ fn obstacle_shape(o: &Obstacle) -> (Pose, Cylinder) {
 }
 
 /// The smallest clearance between the arm at `state` and `obstacles`
-/// (`None` with no obstacles).
+/// (`None` with no obstacles); of equal clearances, the first part of the
+/// first obstacle, in order.
+///
+/// Most pairs of a part and a piece are far apart: a pair whose bounding
+/// spheres are farther apart than the nearest pair's exact distance cannot
+/// be the nearest and is not queried (the answer is the same as querying
+/// every pair).
 pub fn clearance(
     arm: &ArmModel,
     body: &BodyDrawing,
@@ -160,39 +166,70 @@ pub fn clearance(
     obstacles: &[Obstacle],
 ) -> Option<Nearest> {
     let Parts { boxes, carried } = parts(arm, body, state);
-    let mut best: Option<Nearest> = None;
-    for o in obstacles {
-        let (op, os) = obstacle_shape(o);
-        let mut consider = |part: &'static str, d: Option<f32>| {
-            if let Some(d) = d {
-                let d = f64::from(d);
-                if best.as_ref().is_none_or(|b| d < b.clearance_mm) {
-                    best = Some(Nearest {
-                        clearance_mm: d,
-                        part,
-                        obstacle: o.label.clone(),
-                    });
-                }
-            }
-        };
-        for (name, pose, shape) in &boxes {
-            consider(
-                name,
-                query::distance(pose, shape, &op, &os)
-                    .ok()
-                    .map(|d| d.distance),
-            );
+    let mut shapes: Vec<(&'static str, Pose, &dyn Shape, f32)> = boxes
+        .iter()
+        .map(|(name, pose, shape)| {
+            (
+                *name,
+                *pose,
+                shape as &dyn Shape,
+                shape.half_extents.length(),
+            )
+        })
+        .collect();
+    if let Some((pose, shape)) = &carried {
+        let r = Vector::new(shape.radius, shape.half_height, 0.0).length();
+        shapes.push(("carried piece", *pose, shape as &dyn Shape, r));
+    }
+    let shaped: Vec<(Pose, Cylinder, f32)> = obstacles
+        .iter()
+        .map(|o| {
+            let (pose, shape) = obstacle_shape(o);
+            let r = Vector::new(shape.radius, shape.half_height, 0.0).length();
+            (pose, shape, r)
+        })
+        .collect();
+    // Lower bounds of every pair's distance, obstacle by obstacle, part by part.
+    let bound = |(_, pa, _, ra): &(&str, Pose, &dyn Shape, f32),
+                 (po, _, ro): &(Pose, Cylinder, f32)| {
+        (pa.translation - po.translation).length() - ra - ro
+    };
+    let exact = |(_, pa, sa, _): &(&str, Pose, &dyn Shape, f32),
+                 (po, so, _): &(Pose, Cylinder, f32)| {
+        query::distance(pa, *sa, po, so).ok().map(|d| d.distance)
+    };
+    let pairs = || {
+        shaped
+            .iter()
+            .enumerate()
+            .flat_map(|(k, o)| shapes.iter().enumerate().map(move |(j, a)| (k, j, a, o)))
+    };
+    // An upper bound of the least distance: the exact distance of the pair
+    // whose spheres are nearest.
+    let (k0, j0, a0, o0) = pairs().min_by(|x, y| bound(x.2, x.3).total_cmp(&bound(y.2, y.3)))?;
+    let first = exact(a0, o0);
+    let upper = first.unwrap_or(f32::INFINITY) + BOUND_SLACK_MM;
+    let mut best: Option<(f32, usize, usize)> = None;
+    for (k, j, a, o) in pairs() {
+        if bound(a, o) > upper || best.is_some_and(|(d, ..)| bound(a, o) > d + BOUND_SLACK_MM) {
+            continue;
         }
-        if let Some((pose, shape)) = &carried {
-            consider(
-                "carried piece",
-                query::distance(pose, shape, &op, &os)
-                    .ok()
-                    .map(|d| d.distance),
-            );
+        let d = if (k, j) == (k0, j0) {
+            first
+        } else {
+            exact(a, o)
+        };
+        if let Some(d) = d {
+            if best.is_none_or(|(b, ..)| d < b) {
+                best = Some((d, k, j));
+            }
         }
     }
-    best
+    best.map(|(d, k, j)| Nearest {
+        clearance_mm: f64::from(d),
+        part: shapes[j].0,
+        obstacle: obstacles[k].label.clone(),
+    })
 }
 
 /// The smallest clearance along a straight move in joint space from `a` to
@@ -232,6 +269,10 @@ pub fn sweep(
     best
 }
 
+/// How far, mm, a pair's sphere bound may overshoot its exact distance
+/// (f32 rounding and GJK's tolerance) and the pair still be queried.
+const BOUND_SLACK_MM: f32 = 0.01;
+
 /// Sampling of a swept move, degrees of the largest joint change.
 pub const SWEEP_STEP_DEG: f64 = 1.0;
 
@@ -248,6 +289,88 @@ mod tests {
             finger_width_mm: 12.0,
             palm_above_grasp_mm: 13.0,
         }
+    }
+
+    /// Every pair queried, in order: what `clearance` must equal.
+    fn clearance_of_every_pair(
+        arm: &ArmModel,
+        body: &BodyDrawing,
+        state: &ArmState,
+        obstacles: &[Obstacle],
+    ) -> Option<(f64, &'static str, String)> {
+        let Parts { boxes, carried } = parts(arm, body, state);
+        let mut best: Option<(f64, &'static str, String)> = None;
+        for o in obstacles {
+            let (op, os) = obstacle_shape(o);
+            let mut all: Vec<(&'static str, Option<f32>)> = boxes
+                .iter()
+                .map(|(n, p, s)| (*n, query::distance(p, s, &op, &os).ok().map(|d| d.distance)))
+                .collect();
+            if let Some((p, s)) = &carried {
+                all.push((
+                    "carried piece",
+                    query::distance(p, s, &op, &os).ok().map(|d| d.distance),
+                ));
+            }
+            for (part, d) in all {
+                if let Some(d) = d.map(f64::from) {
+                    if best.as_ref().is_none_or(|b| d < b.0) {
+                        best = Some((d, part, o.label.clone()));
+                    }
+                }
+            }
+        }
+        best
+    }
+
+    #[test]
+    fn pairs_left_out_by_their_bounds_never_change_the_nearest() {
+        let arm = ArmModel::example();
+        // A board of pieces 25 mm apart in front of the arm, some touching.
+        let obstacles: Vec<Obstacle> = (0..32)
+            .map(|i| Obstacle {
+                centre_mm: [
+                    150.0 + 25.0 * f64::from(i % 8),
+                    -100.0 + 25.0 * f64::from(i / 8) * 2.0,
+                ],
+                diameter_mm: 20.0,
+                height_mm: if i % 3 == 0 { 46.0 } else { 30.0 },
+                label: format!("o{i}"),
+            })
+            .collect();
+        let mut checked = 0;
+        for x in (140..=330).step_by(19) {
+            for y in (-110..=110).step_by(23) {
+                for height in [5.0, 17.0, 60.0] {
+                    let target = [f64::from(x), f64::from(y)];
+                    let Some(sol) = arm.solve(target, height).solution().copied() else {
+                        continue;
+                    };
+                    for carried in [
+                        None,
+                        Some(Carried {
+                            diameter_mm: 20.0,
+                            height_mm: 40.0,
+                            grip_below_top_mm: 8.0,
+                        }),
+                    ] {
+                        let state = ArmState {
+                            joints_deg: sol.joints_deg,
+                            opening_mm: 24.0,
+                            carried,
+                        };
+                        let got = clearance(&arm, &body(), &state, &obstacles)
+                            .map(|n| (n.clearance_mm, n.part, n.obstacle));
+                        assert_eq!(
+                            got,
+                            clearance_of_every_pair(&arm, &body(), &state, &obstacles)
+                        );
+                        checked += 1;
+                    }
+                }
+            }
+        }
+        assert!(checked > 200, "{checked}");
     }
 
     #[test]

@@ -207,8 +207,24 @@ impl World {
         self.arm.step(dt, &mut self.physics, &mut self.pieces);
         self.hand
             .step(dt, &mut self.physics, &mut self.pieces, &mut self.rng);
-        self.physics.step();
+        if !self.is_still() {
+            self.physics.step();
+        }
         self.clock.advance();
+    }
+
+    /// Whether a physics step would change nothing: every dynamic body
+    /// sleeps and no kinematic body (arm, hand, a held piece) is told to
+    /// move. Most of a game's sim time passes so, while the person thinks
+    /// and the loop watches; rapier's step still costs about 5 µs then.
+    fn is_still(&self) -> bool {
+        self.physics.bodies.iter().all(|(_, b)| {
+            if b.is_dynamic() {
+                b.is_sleeping()
+            } else {
+                !b.is_kinematic() || b.position() == b.next_position()
+            }
+        })
     }
 
     /// Steps for (at least) `seconds` of sim time.
@@ -734,4 +750,36 @@ pub fn graveyard_bounds(scene: &Scene) -> ([f64; 2], [f64; 2]) {
         [lo[0] - margin, lo[1] - margin],
         [hi[0] + margin, hi[1] + margin],
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_still_world_stays_put_and_a_woken_piece_still_falls() {
+        let scene = Scene::default_scene();
+        let mut w = World::new(&scene, &Board::default(), 1);
+        w.run_for(3.0); // long enough for rapier to put them to sleep
+        assert!(
+            w.is_still(),
+            "pieces on their squares sleep and the arm rests"
+        );
+        let before: Vec<[f64; 3]> = (0..w.pieces.len()).map(|i| w.piece_pose_mm(i).0).collect();
+        w.run_for(2.0);
+        let after: Vec<[f64; 3]> = (0..w.pieces.len()).map(|i| w.piece_pose_mm(i).0).collect();
+        assert_eq!(before, after);
+
+        let body = &mut w.physics.bodies[w.pieces[0].body];
+        let t = body.translation();
+        body.set_translation(Vector::new(t.x, t.y, t.z + m(5.0)), true);
+        assert!(!w.is_still());
+        w.run_for(1.0);
+        let z = w.piece_pose_mm(0).0[2];
+        assert!(
+            (z - before[0][2]).abs() < 0.2,
+            "fell back to {z} from {}",
+            before[0][2] + 5.0
+        );
+    }
 }
