@@ -8,6 +8,8 @@ struct Frame {
     light: vec4<f32>,
     // rgb: light colour × exposure × white balance, w: ambient intensity.
     tint: vec4<f32>,
+    // rgb: the clear colour, linear light.
+    background: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> frame: Frame;
@@ -57,4 +59,17 @@ fn fs_main(in: VertexOut) -> @location(0) vec4<f32> {
     let diffuse = max(dot(n, -frame.light.xyz), 0.0) * frame.light.w;
     let lit = in.albedo * (frame.tint.w + diffuse) * frame.tint.rgb;
     return vec4<f32>(lit, 1.0);
+}
+
+// Clearing a scissored region of a kept frame: one triangle over the whole
+// target in the clear colour, at the far plane.
+@vertex
+fn vs_fill(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
+    let uv = vec2<f32>(f32((i << 1u) & 2u), f32(i & 2u));
+    return vec4<f32>(uv * 2.0 - 1.0, 1.0, 1.0);
+}
+
+@fragment
+fn fs_fill() -> @location(0) vec4<f32> {
+    return vec4<f32>(frame.background.rgb, 1.0);
 }

@@ -29,7 +29,6 @@ pub use records::{Fault, GameError, PlyRecord, Report, WallBreakdown};
 pub use verify::MAX_RETRIES;
 
 use observe::Loop;
-use pictures::{THUMB_H, THUMB_W};
 use records::io_error;
 
 use crate::engine::Engine;
@@ -335,9 +334,7 @@ impl Game {
         };
         record.sim_seconds = self.lp.table.now_s() - sim0;
         record.wall_ms = t_ply.elapsed().as_millis() as u64;
-        self.lp
-            .thumbnails
-            .push(image::imageops::thumbnail(&self.lp.frame, THUMB_W, THUMB_H));
+        self.lp.thumbnails.push(pictures::thumbnail(&self.lp.frame));
         self.records.push(record);
         self.write_pgn("*")?;
         Ok(self.records.last())

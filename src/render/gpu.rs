@@ -29,10 +29,13 @@ pub struct FrameUniform {
     pub view_proj: [[f32; 4]; 4],
     pub light: [f32; 4],
     pub tint: [f32; 4],
+    /// rgb: the clear colour, linear light (what a region is cleared to).
+    pub background: [f32; 4],
 }
 
 /// What one draw shows: the frame's uniforms, the instances of each mesh,
-/// and the clear colour (linear light) behind them.
+/// and the clear colour (linear light) behind them (`uniform.background`
+/// holds it too).
 pub struct DrawList<'a> {
     pub uniform: &'a FrameUniform,
     pub cubes: &'a [Instance],
@@ -57,14 +60,7 @@ struct Targets {
     resolve_view: wgpu::TextureView,
     depth_view: wgpu::TextureView,
     readback: wgpu::Buffer,
-    width: u32,
-    height: u32,
-    samples: u32,
-    padded_row: u32,
 }
-
-/// Most target sizes kept for partial redraws (each a few MB at most).
-const MAX_PARTIAL_TARGETS: usize = 12;
 
 /// GPU objects of the camera.
 pub struct Gpu {
@@ -80,11 +76,12 @@ pub struct Gpu {
     cylinder: (wgpu::Buffer, u32),
     cube_instances: wgpu::Buffer,
     cylinder_instances: wgpu::Buffer,
-    samples: u32,
+    /// Clears a region to the background (the clear colour of a pass).
+    fill: wgpu::RenderPipeline,
     /// The whole frame's targets.
     full: Targets,
-    /// Targets of smaller regions, by size.
-    partial: Vec<Targets>,
+    /// The kept frame of watching frames.
+    kept: KeptTarget,
     width: u32,
     height: u32,
 }
@@ -290,6 +287,38 @@ impl Gpu {
         // Partial redraws of watching frames are drawn without multisampling.
         let single_sample = (samples > 1).then(|| pipeline(1));
         let pipeline = pipeline(samples);
+        let fill = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("fill"),
+            layout: Some(&layout),
+            vertex: wgpu::VertexState {
+                module: &shader,
+                entry_point: Some("vs_fill"),
+                compilation_options: Default::default(),
+                buffers: &[],
+            },
+            primitive: Default::default(),
+            // Depth too is reset in the region (regions may overlap).
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::Always),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: Default::default(),
+            fragment: Some(wgpu::FragmentState {
+                module: &shader,
+                entry_point: Some("fs_fill"),
+                compilation_options: Default::default(),
+                targets: &[Some(wgpu::ColorTargetState {
+                    format: COLOR_FORMAT,
+                    blend: None,
+                    write_mask: wgpu::ColorWrites::ALL,
+                })],
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
         let mesh_buffer = |label: &str, v: &[Vertex]| {
             (
                 device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -313,6 +342,7 @@ impl Gpu {
         let cube_instances = instances("cube instances");
         let cylinder_instances = instances("cylinder instances");
         let full = Targets::new(&device, width, height, samples);
+        let kept = KeptTarget::new(&device, width, height);
         Ok(Gpu {
             device,
             queue,
@@ -325,143 +355,206 @@ impl Gpu {
             cylinder,
             cube_instances,
             cylinder_instances,
-            samples,
+            fill,
             full,
-            partial: Vec::new(),
+            kept,
             width,
             height,
         })
     }
 
-    /// Draws the instances over `region` of the frame and writes that part
-    /// of the RGB image `rgb` (the whole frame's width × height × 3).
-    /// `uniform.view_proj` must map the region onto the whole clip space
-    /// (see [`crop_to`]); a region of the frame's size is the whole frame.
-    pub fn draw(
+    /// Draws a whole frame (anti-aliased where the camera has more than one
+    /// sample per pixel) and writes it into `rgb` (width × height × 3).
+    pub fn draw(&mut self, list: DrawList<'_>, rgb: &mut [u8]) -> Result<(), RenderError> {
+        self.upload(&list, rgb)?;
+        let mut enc = self.device.create_command_encoder(&Default::default());
+        let (view, resolve) = match &self.full.msaa_view {
+            Some(msaa) => (msaa, Some(&self.full.resolve_view)),
+            None => (&self.full.resolve_view, None),
+        };
+        self.scene_pass(&mut enc, &list, view, resolve, &self.full.depth_view, None);
+        let whole = [Region::whole(self.width, self.height)];
+        let layout = copy_regions(&mut enc, &self.full.resolve, &self.full.readback, &whole);
+        self.submit_and_read(enc, &self.full.readback, &layout, rgb)
+    }
+
+    /// Redraws the kept frame of watching frames, which stays on the device
+    /// between calls, and writes what was drawn into `rgb` (the kept
+    /// frame's pixels, width × height × 3). `None`: the whole frame,
+    /// anti-aliased. `Some(regions)`: only those regions, each cleared to
+    /// the background and drawn in one sample per pixel, in one pass; the
+    /// rest of the kept frame, and of `rgb`, is left as it was.
+    pub fn redraw_kept(
         &mut self,
         list: DrawList<'_>,
-        region: Region,
-        antialiased: bool,
+        regions: Option<&[Region]>,
         rgb: &mut [u8],
     ) -> Result<(), RenderError> {
-        let DrawList {
-            uniform,
-            cubes,
-            cylinders,
-            background,
-        } = list;
-        if cubes.len() > MAX_INSTANCES || cylinders.len() > MAX_INSTANCES {
-            return Err(RenderError::TooManyObjects(
-                cubes.len().max(cylinders.len()),
-            ));
+        if regions.is_some_and(|r| r.is_empty()) {
+            return Ok(());
         }
-        let whole = (region.width, region.height) == (self.width, self.height);
-        let (pipeline, samples) = match (&self.single_sample, antialiased) {
-            (Some(single), false) => (single, 1),
-            _ => (&self.pipeline, self.samples),
+        self.upload(&list, rgb)?;
+        let whole = [Region::whole(self.width, self.height)];
+        let fits = |r: &Region| {
+            r.width > 0
+                && r.height > 0
+                && r.x + r.width <= self.width
+                && r.y + r.height <= self.height
         };
-        if region.x + region.width > self.width
-            || region.y + region.height > self.height
-            || region.width == 0
-            || region.height == 0
-            || rgb.len() != (self.width * self.height * 3) as usize
-        {
+        if let Some(bad) = regions.and_then(|rs| rs.iter().find(|r| !fits(r))) {
             return Err(RenderError::Device(format!(
-                "region {region:?} does not fit a {}×{} frame",
+                "region {bad:?} does not fit a {}×{} frame",
                 self.width, self.height
             )));
         }
-        let fits =
-            |t: &Targets| (t.width, t.height, t.samples) == (region.width, region.height, samples);
-        let targets = if whole && samples == self.samples {
-            &self.full
-        } else {
-            if !self.partial.iter().any(fits) {
-                if self.partial.len() >= MAX_PARTIAL_TARGETS {
-                    self.partial.clear();
-                }
-                self.partial.push(Targets::new(
-                    &self.device,
-                    region.width,
-                    region.height,
-                    samples,
-                ));
-            }
-            self.partial.iter().find(|t| fits(t)).unwrap_or(&self.full)
-        };
-        self.queue
-            .write_buffer(&self.uniform, 0, bytemuck::bytes_of(uniform));
-        self.queue
-            .write_buffer(&self.cube_instances, 0, bytemuck::cast_slice(cubes));
-        self.queue
-            .write_buffer(&self.cylinder_instances, 0, bytemuck::cast_slice(cylinders));
         let mut enc = self.device.create_command_encoder(&Default::default());
-        {
-            let (view, resolve_target) = match &targets.msaa_view {
-                Some(msaa) => (msaa, Some(&targets.resolve_view)),
-                None => (&targets.resolve_view, None),
-            };
-            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("scene"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view,
-                    depth_slice: None,
-                    resolve_target,
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color {
-                            r: background[0],
-                            g: background[1],
-                            b: background[2],
-                            a: 1.0,
-                        }),
-                        store: wgpu::StoreOp::Store,
-                    },
-                })],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &targets.depth_view,
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(1.0),
-                        store: wgpu::StoreOp::Discard,
-                    }),
-                    stencil_ops: None,
+        let kept = &self.kept;
+        let copied: &[Region] = match regions {
+            None => {
+                let (view, resolve, depth) = match &self.full.msaa_view {
+                    Some(msaa) => (msaa, Some(&kept.view), &self.full.depth_view),
+                    None => (&kept.view, None, &kept.depth_view),
+                };
+                self.scene_pass(&mut enc, &list, view, resolve, depth, None);
+                &whole
+            }
+            Some(regions) => {
+                self.scene_pass(
+                    &mut enc,
+                    &list,
+                    &kept.view,
+                    None,
+                    &kept.depth_view,
+                    Some(regions),
+                );
+                // Copied region by region while they fit the buffer.
+                let bytes: u64 = regions
+                    .iter()
+                    .map(|r| readback_bytes(r.width, r.height))
+                    .sum();
+                if bytes <= kept.readback.size() {
+                    regions
+                } else {
+                    &whole
+                }
+            }
+        };
+        let layout = copy_regions(&mut enc, &kept.texture, &kept.readback, copied);
+        self.submit_and_read(enc, &kept.readback, &layout, rgb)
+    }
+
+    /// Checks the list against the buffers and writes it to the device.
+    fn upload(&self, list: &DrawList<'_>, rgb: &[u8]) -> Result<(), RenderError> {
+        if list.cubes.len() > MAX_INSTANCES || list.cylinders.len() > MAX_INSTANCES {
+            return Err(RenderError::TooManyObjects(
+                list.cubes.len().max(list.cylinders.len()),
+            ));
+        }
+        if rgb.len() != (self.width * self.height * 3) as usize {
+            return Err(RenderError::Device(format!(
+                "an image of {} bytes for a {}×{} frame",
+                rgb.len(),
+                self.width,
+                self.height
+            )));
+        }
+        self.queue
+            .write_buffer(&self.uniform, 0, bytemuck::bytes_of(list.uniform));
+        self.queue
+            .write_buffer(&self.cube_instances, 0, bytemuck::cast_slice(list.cubes));
+        self.queue.write_buffer(
+            &self.cylinder_instances,
+            0,
+            bytemuck::cast_slice(list.cylinders),
+        );
+        Ok(())
+    }
+
+    /// One render pass of the scene into `view` (resolved into `resolve`
+    /// when given). With `regions`, colour is loaded and only the regions
+    /// are cleared to the background and drawn (scissored, one sample);
+    /// otherwise the whole target is.
+    fn scene_pass(
+        &self,
+        enc: &mut wgpu::CommandEncoder,
+        list: &DrawList<'_>,
+        view: &wgpu::TextureView,
+        resolve: Option<&wgpu::TextureView>,
+        depth: &wgpu::TextureView,
+        regions: Option<&[Region]>,
+    ) {
+        let [r, g, b] = list.background;
+        // Regions are cleared by the fill, colour and depth: the rest of the
+        // targets is left untouched.
+        let (load, load_depth) = match regions {
+            Some(_) => (wgpu::LoadOp::Load, wgpu::LoadOp::Load),
+            None => (
+                wgpu::LoadOp::Clear(wgpu::Color { r, g, b, a: 1.0 }),
+                wgpu::LoadOp::Clear(1.0),
+            ),
+        };
+        let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("scene"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view,
+                depth_slice: None,
+                resolve_target: resolve,
+                ops: wgpu::Operations {
+                    load,
+                    store: wgpu::StoreOp::Store,
+                },
+            })],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: depth,
+                depth_ops: Some(wgpu::Operations {
+                    load: load_depth,
+                    store: wgpu::StoreOp::Store,
                 }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_bind_group(0, &self.bind_group, &[]);
+        let draw_scene = |pass: &mut wgpu::RenderPass<'_>, pipeline: &wgpu::RenderPipeline| {
             pass.set_pipeline(pipeline);
-            pass.set_bind_group(0, &self.bind_group, &[]);
             // Pieces first: they are nearest the camera.
             pass.set_vertex_buffer(0, self.cylinder.0.slice(..));
             pass.set_vertex_buffer(1, self.cylinder_instances.slice(..));
-            pass.draw(0..self.cylinder.1, 0..cylinders.len() as u32);
+            pass.draw(0..self.cylinder.1, 0..list.cylinders.len() as u32);
             pass.set_vertex_buffer(0, self.cube.0.slice(..));
             pass.set_vertex_buffer(1, self.cube_instances.slice(..));
-            pass.draw(0..self.cube.1, 0..cubes.len() as u32);
+            pass.draw(0..self.cube.1, 0..list.cubes.len() as u32);
+        };
+        match regions {
+            None => draw_scene(&mut pass, &self.pipeline),
+            Some(regions) => {
+                let single = self.single_sample.as_ref().unwrap_or(&self.pipeline);
+                for r in regions {
+                    pass.set_scissor_rect(r.x, r.y, r.width, r.height);
+                    pass.set_pipeline(&self.fill);
+                    pass.draw(0..3, 0..1);
+                    draw_scene(&mut pass, single);
+                }
+            }
         }
-        enc.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo {
-                texture: &targets.resolve,
-                mip_level: 0,
-                origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
-            },
-            wgpu::TexelCopyBufferInfo {
-                buffer: &targets.readback,
-                layout: wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(targets.padded_row),
-                    rows_per_image: Some(targets.height),
-                },
-            },
-            wgpu::Extent3d {
-                width: targets.width,
-                height: targets.height,
-                depth_or_array_layers: 1,
-            },
-        );
+    }
+
+    /// Submits `enc`, waits for it, and writes the regions `layout` says
+    /// were copied to `readback` into `rgb`.
+    fn submit_and_read(
+        &self,
+        enc: wgpu::CommandEncoder,
+        readback: &wgpu::Buffer,
+        layout: &[(Region, u64)],
+        rgb: &mut [u8],
+    ) -> Result<(), RenderError> {
         self.queue.submit([enc.finish()]);
-        let slice = targets.readback.slice(..);
+        let end = layout
+            .last()
+            .map_or(0, |(r, at)| at + readback_bytes(r.width, r.height));
+        let slice = readback.slice(..end);
         let (tx, rx) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
@@ -476,21 +569,114 @@ impl Gpu {
             let data = slice
                 .get_mapped_range()
                 .map_err(|e| RenderError::Device(e.to_string()))?;
-            let (frame_row, x0) = (self.width as usize * 3, region.x as usize * 3);
-            for (y, row) in data
-                .chunks_exact(targets.padded_row as usize)
-                .take(targets.height as usize)
-                .enumerate()
-            {
-                let start = (region.y as usize + y) * frame_row + x0;
-                let out = &mut rgb[start..start + region.width as usize * 3];
-                for (o, px) in out.chunks_exact_mut(3).zip(row.chunks_exact(4)) {
-                    o.copy_from_slice(&px[..3]);
+            let frame_row = self.width as usize * 3;
+            for (region, at) in layout {
+                let padded = padded_row(region.width) as usize;
+                let bytes = &data
+                    [*at as usize..(at + readback_bytes(region.width, region.height)) as usize];
+                for (y, row) in bytes.chunks_exact(padded).enumerate() {
+                    let start = (region.y as usize + y) * frame_row + region.x as usize * 3;
+                    let out = &mut rgb[start..start + region.width as usize * 3];
+                    for (o, px) in out.chunks_exact_mut(3).zip(row.chunks_exact(4)) {
+                        o.copy_from_slice(&px[..3]);
+                    }
                 }
             }
         }
-        targets.readback.unmap();
+        readback.unmap();
         Ok(())
+    }
+}
+
+/// Bytes a row of `width` pixels takes in a readback buffer.
+fn padded_row(width: u32) -> u32 {
+    (width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT
+}
+
+/// Bytes a region takes in a readback buffer.
+fn readback_bytes(width: u32, height: u32) -> u64 {
+    u64::from(padded_row(width)) * u64::from(height)
+}
+
+/// Copies each region of `texture` into `buffer`, one after another;
+/// returns each region with where its rows start.
+fn copy_regions(
+    enc: &mut wgpu::CommandEncoder,
+    texture: &wgpu::Texture,
+    buffer: &wgpu::Buffer,
+    regions: &[Region],
+) -> Vec<(Region, u64)> {
+    let mut at = 0;
+    let mut layout = Vec::with_capacity(regions.len());
+    for r in regions {
+        enc.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture,
+                mip_level: 0,
+                origin: wgpu::Origin3d {
+                    x: r.x,
+                    y: r.y,
+                    z: 0,
+                },
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: at,
+                    bytes_per_row: Some(padded_row(r.width)),
+                    rows_per_image: Some(r.height),
+                },
+            },
+            wgpu::Extent3d {
+                width: r.width,
+                height: r.height,
+                depth_or_array_layers: 1,
+            },
+        );
+        layout.push((*r, at));
+        at += readback_bytes(r.width, r.height);
+    }
+    layout
+}
+
+impl Region {
+    /// The whole of a `width` × `height` frame.
+    pub fn whole(width: u32, height: u32) -> Region {
+        Region {
+            x: 0,
+            y: 0,
+            width,
+            height,
+        }
+    }
+}
+
+/// The kept frame of watching frames on the device: one sample per pixel
+/// at the frame's size, with its depth and a readback buffer of twice the
+/// frame (regions' rows are padded).
+struct KeptTarget {
+    texture: wgpu::Texture,
+    view: wgpu::TextureView,
+    depth_view: wgpu::TextureView,
+    readback: wgpu::Buffer,
+}
+
+impl KeptTarget {
+    fn new(device: &wgpu::Device, width: u32, height: u32) -> KeptTarget {
+        let t = Targets::new(device, width, height, 1);
+        let readback = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("kept readback"),
+            size: 2 * readback_bytes(width, height),
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        KeptTarget {
+            texture: t.resolve,
+            view: t.resolve_view,
+            depth_view: t.depth_view,
+            readback,
+        }
     }
 }
 
@@ -536,42 +722,18 @@ impl Targets {
             wgpu::TextureUsages::RENDER_ATTACHMENT,
         )
         .create_view(&Default::default());
-        let padded_row = (width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
-            * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
         let readback = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("readback"),
-            size: padded_row as u64 * height as u64,
+            size: readback_bytes(width, height),
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
         Targets {
-            samples,
             msaa_view,
             resolve,
             resolve_view,
             depth_view,
             readback,
-            width,
-            height,
-            padded_row,
         }
     }
-}
-
-/// clip ← clip: maps `region` of a `width` × `height` frame onto the whole
-/// of clip space, so that a target of the region's size shows exactly
-/// those pixels of the frame.
-pub fn crop_to(region: Region, width: u32, height: u32) -> nalgebra::Matrix4<f64> {
-    let (w, h) = (width as f64, height as f64);
-    let (rw, rh) = (region.width as f64, region.height as f64);
-    let (x0, y0) = (region.x as f64, region.y as f64);
-    let (a, c) = (w / rw, h / rh);
-    #[rustfmt::skip]
-    let m = nalgebra::Matrix4::new(
-        a, 0.0, 0.0, (w - 2.0 * x0) / rw - 1.0,
-        0.0, c, 0.0, 1.0 - c + 2.0 * y0 / rh,
-        0.0, 0.0, 1.0, 0.0,
-        0.0, 0.0, 0.0, 1.0,
-    );
-    m
 }

@@ -229,28 +229,16 @@ impl Camera {
             .kept
             .take()
             .unwrap_or_else(|| reuse::KeptFrame::new(w, h));
-        let redrawn = match kept.stale_regions(&nominal, visuals) {
-            None => self.draw(
-                visuals,
-                &nominal,
-                Light::NOMINAL,
-                Region::whole(w, h),
-                true,
-                &mut kept.rgb,
-            ),
-            // What moved is redrawn without anti-aliasing (its edges in
-            // motion, as a camera's exposure would blur them anyway).
-            Some(regions) => regions.into_iter().try_for_each(|region| {
-                self.draw(
-                    visuals,
-                    &nominal,
-                    Light::NOMINAL,
-                    region,
-                    false,
-                    &mut kept.rgb,
-                )
-            }),
-        };
+        // What moved is redrawn without anti-aliasing (its edges in motion,
+        // as a camera's exposure would blur them anyway).
+        let regions = kept.stale_regions(&nominal, visuals);
+        let redrawn = self.draw(
+            visuals,
+            &nominal,
+            Light::NOMINAL,
+            Target::Kept(regions.as_deref()),
+            &mut kept.rgb,
+        );
         // On an error the kept frame is dropped: the next one starts afresh.
         redrawn?;
         kept.visuals.clear();
@@ -285,27 +273,19 @@ impl Camera {
         if out.dimensions() != (w, h) {
             *out = RgbImage::new(w, h);
         }
-        self.draw(
-            visuals,
-            &model,
-            Light::of(&d),
-            Region::whole(w, h),
-            true,
-            out.as_mut(),
-        )?;
+        self.draw(visuals, &model, Light::of(&d), Target::Frame, out.as_mut())?;
         self.post.apply(out.as_mut(), d.noise_seed);
         Ok(())
     }
 
-    /// Draws `visuals` seen by `model` in `light` over `region` of the
-    /// frame `rgb` (sRGB, before the sensor's effects).
+    /// Draws `visuals` seen by `model` in `light` into `target`, and
+    /// writes what was drawn into `rgb` (sRGB, before the sensor's effects).
     fn draw(
         &mut self,
         visuals: &[Visual],
         model: &CameraModel,
         light: Light,
-        region: Region,
-        antialiased: bool,
+        target: Target<'_>,
         rgb: &mut [u8],
     ) -> Result<(), RenderError> {
         self.cubes.clear();
@@ -335,11 +315,13 @@ impl Camera {
         };
         // Front to back (last visuals are nearest: hand, arm, pieces, squares,
         // board, table), so early depth rejection saves most of the overdraw.
-        let whole =
-            (region.width, region.height) == (self.spec.resolution[0], self.spec.resolution[1]);
+        // Regions of a kept frame draw only what can cover one of them.
+        let regions = match target {
+            Target::Kept(Some(regions)) => regions,
+            _ => &[],
+        };
         for v in visuals.iter().rev() {
-            // A part of the frame draws only what can cover it.
-            if !whole && !reuse::covers(model, v, region) {
+            if !regions.is_empty() && !regions.iter().any(|r| reuse::covers(model, v, *r)) {
                 continue;
             }
             let (scale, list) = match v.shape {
@@ -366,9 +348,8 @@ impl Camera {
                 scale: [s_mm[0] as f32, s_mm[1] as f32, s_mm[2] as f32, 0.0],
             });
         }
-        let (w, h) = (self.spec.resolution[0], self.spec.resolution[1]);
         let uniform = FrameUniform {
-            view_proj: to_cols(&(gpu::crop_to(region, w, h) * model.clip_from_board())),
+            view_proj: to_cols(&model.clip_from_board()),
             light: [
                 dir.x as f32,
                 dir.y as f32,
@@ -381,18 +362,23 @@ impl Camera {
                 (l.color[2] * light.exposure * light.white_balance[2]) as f32,
                 (l.ambient * light.gain) as f32,
             ],
+            background: [
+                background[0] as f32,
+                background[1] as f32,
+                background[2] as f32,
+                1.0,
+            ],
         };
-        self.gpu.draw(
-            gpu::DrawList {
-                uniform: &uniform,
-                cubes: &self.cubes,
-                cylinders: &self.cylinders,
-                background,
-            },
-            region,
-            antialiased,
-            rgb,
-        )
+        let list = gpu::DrawList {
+            uniform: &uniform,
+            cubes: &self.cubes,
+            cylinders: &self.cylinders,
+            background,
+        };
+        match target {
+            Target::Frame => self.gpu.draw(list, rgb),
+            Target::Kept(regions) => self.gpu.redraw_kept(list, regions, rgb),
+        }
     }
 }
 
@@ -427,15 +413,14 @@ impl Light {
     }
 }
 
-impl Region {
-    fn whole(width: u32, height: u32) -> Region {
-        Region {
-            x: 0,
-            y: 0,
-            width,
-            height,
-        }
-    }
+/// Where a draw goes.
+#[derive(Debug, Clone, Copy)]
+enum Target<'a> {
+    /// A whole frame of its own, anti-aliased.
+    Frame,
+    /// The kept frame of watching frames: whole (`None`, anti-aliased) or
+    /// only these regions of it.
+    Kept(Option<&'a [Region]>),
 }
 
 /// A visual's pose (metres, single precision, as the physics has it) in
