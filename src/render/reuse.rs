@@ -20,9 +20,13 @@ const STILL_MM: f64 = 0.01;
 const STILL_ROTATION: f32 = 1e-6;
 /// Pixels added around an outline: the anti-aliased edge and rounding.
 const MARGIN_PX: f64 = 2.0;
-/// Region sizes are rounded up to these steps, pixels, so that a few
-/// target sizes serve every redraw.
-const STEP_PX: [u32; 2] = [64, 48];
+/// Region sizes are rounded up to these steps, pixels (the rasterizer's
+/// blocks).
+const STEP_PX: [u32; 2] = [8, 8];
+/// Two regions are drawn as one where that draws at most this many more
+/// pixels: a region's own cost (its fill and draw calls, scissored in one
+/// pass) is that of a few thousand pixels.
+const MERGE_PX: f64 = 4_000.0;
 /// Above this share of the frame, one whole redraw is cheaper than parts.
 const MOST_OF_THE_FRAME: f64 = 0.5;
 
@@ -161,9 +165,7 @@ fn merged(mut boxes: Vec<[f64; 4]>) -> Vec<[f64; 4]> {
         for i in 0..boxes.len() {
             for j in i + 1..boxes.len() {
                 let u = union(&boxes[i], &boxes[j]);
-                // Each redraw has a fixed cost of about 25,000 px of region
-                // (lavapipe, 2 cores).
-                if area(&u) <= area(&boxes[i]) + area(&boxes[j]) + 25_000.0 {
+                if area(&u) <= area(&boxes[i]) + area(&boxes[j]) + MERGE_PX {
                     boxes[i] = u;
                     boxes.swap_remove(j);
                     continue 'again;
@@ -257,7 +259,53 @@ pub fn develop(
         let sixteenths = |v: f64| ((v - 0.5) * 16.0 + OFFSET + 0.5) as i64 - (1 << 20);
         (sixteenths(p.x / p.z), sixteenths(p.y / p.z))
     };
-    for (y, out_row) in out.chunks_exact_mut(row).enumerate().take(height) {
+    let rows = |first: usize, out: &mut [u8]| {
+        for (k, out_row) in out.chunks_exact_mut(row).enumerate() {
+            develop_row(
+                kept,
+                width,
+                height,
+                first + k,
+                &at,
+                &scale,
+                &scales,
+                out_row,
+            );
+        }
+    };
+    let out = &mut out[..row * height];
+    // Half the rows on a second core where the machine has one.
+    if height >= 2 && second_core() {
+        let (upper, lower) = out.split_at_mut(row * (height / 2));
+        std::thread::scope(|s| {
+            s.spawn(|| rows(height / 2, lower));
+            rows(0, upper);
+        });
+    } else {
+        rows(0, out);
+    }
+}
+
+/// Whether a second core is there to develop half of each frame.
+fn second_core() -> bool {
+    static CORES: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
+    *CORES.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get())) > 1
+}
+
+/// One row `y` of [`develop`].
+#[allow(clippy::too_many_arguments)]
+fn develop_row(
+    kept: &[u8],
+    width: usize,
+    height: usize,
+    y: usize,
+    at: &impl Fn(f64, f64) -> (i64, i64),
+    scale: &[u16; 3],
+    scales: &[u16; SEGMENT * 3],
+    out_row: &mut [u8],
+) {
+    let row = width * 3;
+    {
         for (s, out_seg) in out_row.chunks_mut(SEGMENT * 3).enumerate() {
             let n = out_seg.len() / 3;
             let x = s * SEGMENT;
@@ -274,7 +322,7 @@ pub fn develop(
                 let start = iy as usize * row + ix as usize * 3;
                 let top = &kept[start..start + (n + 1) * 3];
                 let bottom = &kept[start + row..start + row + (n + 1) * 3];
-                filter(top, bottom, [fx, fy], &scales, out_seg);
+                filter(top, bottom, [fx, fy], scales, out_seg);
             } else {
                 // At the frame's edges: each tap clamped into the frame.
                 let clamp_x = |v: i64| v.clamp(0, width as i64 - 1) as usize;
@@ -422,9 +470,10 @@ mod tests {
 
     #[test]
     fn regions_are_rounded_to_their_steps_inside_the_frame() {
-        let r = region_of(&[600.0, 460.0, 640.0, 480.0], 640, 480);
-        assert_eq!((r.width, r.height), (64, 48));
+        let r = region_of(&[603.0, 461.0, 640.0, 480.0], 640, 480);
+        assert_eq!((r.width, r.height), (40, 24));
         assert_eq!((r.x + r.width, r.y + r.height), (640, 480));
+        assert_eq!((r.width % STEP_PX[0], r.height % STEP_PX[1]), (0, 0));
         let r = region_of(&[0.0, 0.0, 639.0, 479.0], 640, 480);
         assert_eq!((r.x, r.y, r.width, r.height), (0, 0, 640, 480));
     }
