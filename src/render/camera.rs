@@ -82,7 +82,17 @@ impl CameraModel {
     /// Pixel coordinates (x right, y down, pixel centres at +0.5) of a board-frame
     /// point in mm; `None` behind the camera.
     pub fn project(&self, p_mm: [f64; 3]) -> Option<[f64; 2]> {
-        let c = self.clip_from_board() * nalgebra::Vector4::new(p_mm[0], p_mm[1], p_mm[2], 1.0);
+        self.project_by(&self.clip_from_board(), p_mm)
+    }
+
+    /// [`CameraModel::project`] for many points, the matrix made once.
+    pub fn projector(&self) -> impl Fn([f64; 3]) -> Option<[f64; 2]> + '_ {
+        let clip = self.clip_from_board();
+        move |p| self.project_by(&clip, p)
+    }
+
+    fn project_by(&self, clip_from_board: &Matrix4<f64>, p_mm: [f64; 3]) -> Option<[f64; 2]> {
+        let c = clip_from_board * nalgebra::Vector4::new(p_mm[0], p_mm[1], p_mm[2], 1.0);
         if c.w <= 0.0 {
             return None;
         }

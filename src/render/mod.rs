@@ -320,8 +320,9 @@ impl Camera {
             Target::Kept(Some(regions)) => regions,
             _ => &[],
         };
+        let project = model.projector();
         for v in visuals.iter().rev() {
-            if !regions.is_empty() && !regions.iter().any(|r| reuse::covers(model, v, *r)) {
+            if !regions.is_empty() && !reuse::covers_any(&project, model, v, regions) {
                 continue;
             }
             let (scale, list) = match v.shape {

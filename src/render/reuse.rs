@@ -58,6 +58,7 @@ impl KeptFrame {
             return None;
         }
         let mut boxes: Vec<[f64; 4]> = Vec::new();
+        let project = model.projector();
         for (was, is) in self.visuals.iter().zip(now) {
             if was.shape != is.shape || was.rgb != is.rgb {
                 return None;
@@ -66,7 +67,7 @@ impl KeptFrame {
                 continue;
             }
             for v in [was, is] {
-                if let Some(b) = outline(model, v)? {
+                if let Some(b) = outline(&project, model, v)? {
                     boxes.push(b);
                 }
             }
@@ -103,7 +104,11 @@ fn still(was: &Visual, is: &Visual) -> bool {
 /// The pixel box [x0, y0, x1, y1] a visual can cover, its margin
 /// included and clipped to the frame; `Some(None)` off the frame, `None`
 /// when part of it is behind the camera.
-fn outline(model: &CameraModel, v: &Visual) -> Option<Option<[f64; 4]>> {
+fn outline(
+    project: &impl Fn([f64; 3]) -> Option<[f64; 2]>,
+    model: &CameraModel,
+    v: &Visual,
+) -> Option<Option<[f64; 4]>> {
     let half = match v.shape {
         VisualShape::Cuboid { half } => [half.x, half.y, half.z],
         VisualShape::Cylinder {
@@ -122,7 +127,7 @@ fn outline(model: &CameraModel, v: &Visual) -> Option<Option<[f64; 4]>> {
     for k in 0..8 {
         let sign = |bit: usize| if k & bit == 0 { -1.0 } else { 1.0 };
         let p = pose * Point3::new(sign(1) * half[0], sign(2) * half[1], sign(4) * half[2]);
-        let [x, y] = model.project([p.x, p.y, p.z])?;
+        let [x, y] = project([p.x, p.y, p.z])?;
         b = [b[0].min(x), b[1].min(y), b[2].max(x), b[3].max(y)];
     }
     let (w, h) = (model.width as f64, model.height as f64);
@@ -135,18 +140,24 @@ fn outline(model: &CameraModel, v: &Visual) -> Option<Option<[f64; 4]>> {
     Some((b[0] < b[2] && b[1] < b[3]).then_some(b))
 }
 
-/// Whether a visual can cover any pixel of `region` (one partly behind
-/// the camera is taken to).
-pub fn covers(model: &CameraModel, v: &Visual, region: Region) -> bool {
-    match outline(model, v) {
+/// Whether a visual can cover any pixel of one of `regions` (one partly
+/// behind the camera is taken to); `project` is `model`'s
+/// [`CameraModel::projector`].
+pub fn covers_any(
+    project: &impl Fn([f64; 3]) -> Option<[f64; 2]>,
+    model: &CameraModel,
+    v: &Visual,
+    regions: &[Region],
+) -> bool {
+    match outline(project, model, v) {
         None => true,
         Some(None) => false,
-        Some(Some(b)) => {
-            b[0] < (region.x + region.width) as f64
-                && b[2] > region.x as f64
-                && b[1] < (region.y + region.height) as f64
-                && b[3] > region.y as f64
-        }
+        Some(Some(b)) => regions.iter().any(|r| {
+            b[0] < (r.x + r.width) as f64
+                && b[2] > r.x as f64
+                && b[1] < (r.y + r.height) as f64
+                && b[3] > r.y as f64
+        }),
     }
 }
 
