@@ -22,10 +22,11 @@ pub(super) fn thumbnail(frame: &image::RgbImage) -> image::RgbImage {
         sums.iter_mut().for_each(|s| *s = [0; 3]);
         for y in ty * by..(ty + 1) * by {
             let row = &frame.as_raw()[(y * w * 3) as usize..((y + 1) * w * 3) as usize];
-            for (x, px) in row.chunks_exact(3).enumerate() {
-                let s = &mut sums[x / bx as usize];
-                for c in 0..3 {
-                    s[c] += u32::from(px[c]);
+            for (s, block) in sums.iter_mut().zip(row.chunks_exact(3 * bx as usize)) {
+                for px in block.chunks_exact(3) {
+                    for c in 0..3 {
+                        s[c] += u32::from(px[c]);
+                    }
                 }
             }
         }

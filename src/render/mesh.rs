@@ -12,8 +12,9 @@ pub struct Vertex {
     pub normal: [f32; 3],
 }
 
-/// Segments around a cylinder.
-pub const CYLINDER_SEGMENTS: usize = 48;
+/// Segments around a cylinder: a piece 20 mm across, about 20 px in the
+/// default frame, keeps its outline within 0.05 px of a circle.
+pub const CYLINDER_SEGMENTS: usize = 32;
 
 /// A cube from −1 to 1, as triangles with face normals.
 pub fn cube() -> Vec<Vertex> {
