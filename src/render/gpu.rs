@@ -390,13 +390,11 @@ impl Gpu {
         if regions.is_some_and(|r| r.is_empty()) {
             return Ok(());
         }
-        self.upload(&list, rgb)?;
-        let whole = [Region::whole(self.width, self.height)];
         let fits = |r: &Region| {
             r.width > 0
                 && r.height > 0
-                && r.x + r.width <= self.width
-                && r.y + r.height <= self.height
+                && r.x.checked_add(r.width).is_some_and(|x| x <= self.width)
+                && r.y.checked_add(r.height).is_some_and(|y| y <= self.height)
         };
         if let Some(bad) = regions.and_then(|rs| rs.iter().find(|r| !fits(r))) {
             return Err(RenderError::Device(format!(
@@ -404,6 +402,8 @@ impl Gpu {
                 self.width, self.height
             )));
         }
+        self.upload(&list, rgb)?;
+        let whole = [Region::whole(self.width, self.height)];
         let mut enc = self.device.create_command_encoder(&Default::default());
         let kept = &self.kept;
         let copied: &[Region] = match regions {

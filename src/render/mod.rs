@@ -232,13 +232,17 @@ impl Camera {
         // What moved is redrawn without anti-aliasing (its edges in motion,
         // as a camera's exposure would blur them anyway).
         let regions = kept.stale_regions(&nominal, visuals);
-        let redrawn = self.draw(
-            visuals,
-            &nominal,
-            Light::NOMINAL,
-            Target::Kept(regions.as_deref()),
-            &mut kept.rgb,
-        );
+        let redrawn = match regions.as_deref() {
+            // Nothing moved: the kept frame shows it already.
+            Some([]) => Ok(()),
+            regions => self.draw(
+                visuals,
+                &nominal,
+                Light::NOMINAL,
+                Target::Kept(regions),
+                &mut kept.rgb,
+            ),
+        };
         // On an error the kept frame is dropped: the next one starts afresh.
         redrawn?;
         kept.visuals.clear();
