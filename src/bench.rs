@@ -80,8 +80,15 @@ pub struct BenchReport {
     pub game_plies: usize,
     /// Where its wall time went.
     pub game_wall_breakdown: Option<crate::game::WallBreakdown>,
-    /// Processor time of that game (every thread, the renderer's included), s.
+    /// Processor time of that game in this process (on every core it
+    /// has, the renderer's worker threads included), s.
+    pub game_in_process_cpu_s: Option<f64>,
+    /// Processor time of the same game played as a campaign plays it: its
+    /// own `play` process kept on one core, the renderer on the game's
+    /// thread (`campaign::run::run_game_process`), s.
     pub game_cpu_s: Option<f64>,
+    /// Whether that process played the in-process game's moves.
+    pub campaign_game_same_moves: bool,
     /// Default 60-ply games one core plays in an hour: 3600 / `game_cpu_s`.
     pub campaign_games_per_core_hour: Option<f64>,
     /// Share of the game's wall time spent rendering camera frames.
@@ -126,11 +133,17 @@ pub fn run(scene: &Scene, scene_path: &std::path::Path) -> Result<BenchReport, S
     );
     let cpu0 = cpu_seconds();
     let g = take(f, "game", default_game(scene));
-    let game_cpu_s = cpu_seconds() - cpu0;
-    let sitl = g.as_ref().and_then(|g| {
-        let moves: Vec<String> = g.moves.iter().map(|m| m.uci.clone()).collect();
-        take(f, "sitl", sitl_game(scene_path, &moves))
-    });
+    let game_in_process_cpu_s = cpu_seconds() - cpu0;
+    let moves: Vec<String> = g
+        .as_ref()
+        .map(|g| g.moves.iter().map(|m| m.uci.clone()).collect())
+        .unwrap_or_default();
+    let campaign_game = g
+        .as_ref()
+        .and_then(|_| take(f, "campaign game", campaign_game(scene_path, &moves)));
+    let sitl = g
+        .as_ref()
+        .and_then(|_| take(f, "sitl", sitl_game(scene_path, &moves)));
     if !failed.is_empty() {
         return Err(format!(
             "{} benchmark workload(s) failed: {}",
@@ -148,6 +161,7 @@ pub fn run(scene: &Scene, scene_path: &std::path::Path) -> Result<BenchReport, S
         Some(p),
         Some(real),
         Some(g),
+        Some((game_cpu_s, campaign_game_same_moves)),
         Some(sitl),
     ) = (
         physics,
@@ -159,6 +173,7 @@ pub fn run(scene: &Scene, scene_path: &std::path::Path) -> Result<BenchReport, S
         p,
         real,
         g,
+        campaign_game,
         sitl,
     )
     else {
@@ -196,7 +211,9 @@ pub fn run(scene: &Scene, scene_path: &std::path::Path) -> Result<BenchReport, S
         game_sim_to_wall: Some(g.sim_to_wall),
         game_plies: g.plies,
         game_wall_breakdown: Some(g.wall_breakdown),
+        game_in_process_cpu_s: Some(game_in_process_cpu_s),
         game_cpu_s: Some(game_cpu_s),
+        campaign_game_same_moves,
         campaign_games_per_core_hour: Some(3600.0 / game_cpu_s.max(1e-9)),
         game_render_share: Some(g.wall_breakdown.render_s / g.wall_seconds.max(1e-9)),
         sitl_game_wall_s: Some(sitl.wall_s),
@@ -759,6 +776,53 @@ fn default_game(scene: &Scene) -> Result<crate::game::Report, String> {
         ));
     }
     Ok(r)
+}
+
+/// The default game as a campaign plays it: `play` in its own process on
+/// one core; (its processor seconds, whether it played `in_process`).
+fn campaign_game(
+    scene_path: &std::path::Path,
+    in_process: &[String],
+) -> Result<(f64, bool), String> {
+    use crate::campaign::run::{allowed_cpus, run_game_process, GAME_TIMEOUT};
+    let exe = std::env::current_exe().map_err(|e| format!("cannot find this program: {e}"))?;
+    let dir = std::env::temp_dir().join(format!(
+        "marineblue-bench-campaign-game-{}",
+        std::process::id()
+    ));
+    let args: Vec<String> = [
+        "play",
+        "--scene",
+        &scene_path.to_string_lossy(),
+        "--out",
+        &dir.to_string_lossy(),
+        "--json",
+    ]
+    .map(str::to_string)
+    .to_vec();
+    let cpu = allowed_cpus().first().copied();
+    let done = run_game_process(&exe, &args, GAME_TIMEOUT, cpu);
+    let _ = std::fs::remove_dir_all(&dir);
+    let done = done?;
+    if done.code != Some(0) {
+        return Err(format!(
+            "marineblue {} exited {:?}: {}",
+            args.join(" "),
+            done.code,
+            String::from_utf8_lossy(&done.stderr).trim()
+        ));
+    }
+    let report: serde_json::Value = serde_json::from_slice(&done.stdout)
+        .map_err(|e| format!("marineblue play --json printed no report: {e}"))?;
+    let moves: Vec<String> = report["moves"]
+        .as_array()
+        .map(|m| {
+            m.iter()
+                .filter_map(|p| p["uci"].as_str().map(str::to_string))
+                .collect()
+        })
+        .unwrap_or_default();
+    Ok((done.cpu_seconds, moves == in_process))
 }
 
 /// Processor time this process has used, user and system, every thread.

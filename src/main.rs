@@ -1159,14 +1159,23 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                         report.game_plies
                     );
                 }
-                if let (Some(g), Some(c), Some(r)) = (
+                if let (Some(g), Some(c), Some(i)) = (
                     report.campaign_games_per_core_hour,
                     report.game_cpu_s,
-                    report.game_render_share,
+                    report.game_in_process_cpu_s,
                 ) {
                     println!(
-                        "campaign_games_per_core_hour {g:.0}  ({c:.1} s of processor per game, {:.0} % of its wall time rendering)",
-                        100.0 * r
+                        "campaign_games_per_core_hour {g:.0}  ({c:.1} s of processor per game in its own process on one core; {i:.1} s in this one; {})",
+                        if report.campaign_game_same_moves {
+                            "the same moves"
+                        } else {
+                            "OTHER MOVES"
+                        }
+                    );
+                }
+                if let Some(r) = report.game_render_share {
+                    println!(
+                        "game_render_share        {r:.3}  (of the in-process game's wall time)"
                     );
                 }
                 if let (Some(w), Some(p)) =

@@ -104,6 +104,12 @@ pub struct Summary {
     pub wall_seconds_mean: f64,
     pub wall_seconds_p95: f64,
     pub wall_seconds_max: f64,
+    /// Processor seconds a game's process used, user and system (games
+    /// recorded before this was measured are left out).
+    pub cpu_seconds_mean: f64,
+    /// Games one core plays in an hour at that rate: 3600 / `cpu_seconds_mean`
+    /// (0 when no game has a processor time).
+    pub games_per_core_hour: f64,
     pub failures: Vec<Failure>,
     /// Lines that could not be read.
     pub problems: Vec<String>,
@@ -198,6 +204,12 @@ pub fn summarize(out: &Path) -> Summary {
             .filter_map(|v| v["process_wall_seconds"].as_f64())
             .collect(),
     );
+    let cpus: Vec<f64> = lines
+        .iter()
+        .filter_map(|v| v["process_cpu_seconds"].as_f64())
+        .filter(|c| c.is_finite() && *c >= 0.0)
+        .collect();
+    let cpu_seconds_mean = mean(&cpus);
     let failures = lines
         .iter()
         .filter(|v| v["status"] != "complete")
@@ -233,6 +245,12 @@ pub fn summarize(out: &Path) -> Summary {
         wall_seconds_mean: mean(&walls),
         wall_seconds_p95: percentile(&walls, 0.95),
         wall_seconds_max: walls.last().copied().unwrap_or(0.0),
+        cpu_seconds_mean,
+        games_per_core_hour: if cpu_seconds_mean > 0.0 {
+            3600.0 / cpu_seconds_mean
+        } else {
+            0.0
+        },
         failures,
         problems,
     }
@@ -319,6 +337,12 @@ pub fn worse(now: &Summary, baseline: &Summary) -> Vec<String> {
                 per_game(baseline, b)
             ));
         }
+    }
+    if now.cpu_seconds_mean > 1.2 * baseline.cpu_seconds_mean && baseline.cpu_seconds_mean > 0.0 {
+        w.push(format!(
+            "processor time per game: {:.1} s (baseline {:.1} s)",
+            now.cpu_seconds_mean, baseline.cpu_seconds_mean
+        ));
     }
     if now.wall_seconds_mean > 1.2 * baseline.wall_seconds_mean && baseline.wall_seconds_mean > 0.0
     {
@@ -420,12 +444,13 @@ pub fn html(out: &Path, s: &Summary, worse_than_baseline: Option<&[String]>) -> 
         name = esc(&s.name)
     ));
     page.push_str(&format!(
-        "<p>{} of {} games done: <b>{} complete</b>, <b class=\"{}\">{} lost</b>; {} unrecovered faults; placement max {:.2} mm, mean {:.2} mm, p95 {:.2} mm; {} vision mismatches; {} pieces knocked over; {} safety pauses ({} false); wall time per game mean {:.1} s, p95 {:.1} s.</p>",
+        "<p>{} of {} games done: <b>{} complete</b>, <b class=\"{}\">{} lost</b>; {} unrecovered faults; placement max {:.2} mm, mean {:.2} mm, p95 {:.2} mm; {} vision mismatches; {} pieces knocked over; {} safety pauses ({} false); wall time per game mean {:.1} s, p95 {:.1} s; {:.1} s of processor per game ({:.0} games per core-hour).</p>",
         s.games_done, s.games_planned, s.games_complete,
         if s.games_lost > 0 { "bad" } else { "" },
         s.games_lost, s.unrecovered_faults, s.max_placement_error_mm, s.mean_placement_error_mm,
         s.p95_placement_error_mm, s.vision_mismatches, s.pieces_knocked_over, s.safety_pauses,
-        s.false_safety_pauses, s.wall_seconds_mean, s.wall_seconds_p95
+        s.false_safety_pauses, s.wall_seconds_mean, s.wall_seconds_p95, s.cpu_seconds_mean,
+        s.games_per_core_hour
     ));
     if let Some(w) = worse_than_baseline {
         page.push_str("<h2>Against the baseline</h2>");
@@ -532,7 +557,7 @@ pub fn text(s: &Summary) -> String {
         ));
     }
     t.push_str(&format!(
-        "faults by kind: {}\nwall time per game: mean {:.1} s, p95 {:.1} s, max {:.1} s\n",
+        "faults by kind: {}\nwall time per game: mean {:.1} s, p95 {:.1} s, max {:.1} s\nprocessor time per game: mean {:.1} s ({:.0} games per core-hour)\n",
         if s.faults_by_kind.is_empty() {
             "none".to_string()
         } else {
@@ -544,7 +569,9 @@ pub fn text(s: &Summary) -> String {
         },
         s.wall_seconds_mean,
         s.wall_seconds_p95,
-        s.wall_seconds_max
+        s.wall_seconds_max,
+        s.cpu_seconds_mean,
+        s.games_per_core_hour
     ));
     for f in &s.failures {
         t.push_str(&format!(

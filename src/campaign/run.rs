@@ -124,30 +124,38 @@ pub fn run(cfg: &RunConfig) -> Result<ShardSummary, String> {
     let next = AtomicUsize::new(0);
     let failed = AtomicUsize::new(0);
     let write_error: Mutex<Option<String>> = Mutex::new(None);
+    let workers = cfg.jobs.max(1).min(todo.len().max(1));
+    // One game per core: each worker's games stay on a processor of their
+    // own, where there are enough for every worker.
+    let cpus = allowed_cpus();
+    let pinned = workers > 1 && workers <= cpus.len();
+    let work = |cpu: Option<usize>| loop {
+        let k = next.fetch_add(1, Ordering::SeqCst);
+        let Some(g) = todo.get(k) else { return };
+        let line = play_one(cfg, g, cpu);
+        if line["status"] != "complete" {
+            let f = failed.fetch_add(1, Ordering::SeqCst) + 1;
+            bar.set_message(format!("{f} failed"));
+        }
+        let text = format!("{line}\n");
+        let r = file.lock().map_err(|e| e.to_string()).and_then(|mut f| {
+            f.write_all(text.as_bytes())
+                .and_then(|_| f.sync_data())
+                .map_err(|e| e.to_string())
+        });
+        if let Err(e) = r {
+            if let Ok(mut w) = write_error.lock() {
+                w.get_or_insert(format!("{}: {e}", results.display()));
+            }
+            return;
+        }
+        bar.inc(1);
+    };
     std::thread::scope(|s| {
-        for _ in 0..cfg.jobs.max(1).min(todo.len().max(1)) {
-            s.spawn(|| loop {
-                let k = next.fetch_add(1, Ordering::SeqCst);
-                let Some(g) = todo.get(k) else { return };
-                let line = play_one(cfg, g);
-                if line["status"] != "complete" {
-                    let f = failed.fetch_add(1, Ordering::SeqCst) + 1;
-                    bar.set_message(format!("{f} failed"));
-                }
-                let text = format!("{line}\n");
-                let r = file.lock().map_err(|e| e.to_string()).and_then(|mut f| {
-                    f.write_all(text.as_bytes())
-                        .and_then(|_| f.sync_data())
-                        .map_err(|e| e.to_string())
-                });
-                if let Err(e) = r {
-                    if let Ok(mut w) = write_error.lock() {
-                        w.get_or_insert(format!("{}: {e}", results.display()));
-                    }
-                    return;
-                }
-                bar.inc(1);
-            });
+        for w in 0..workers {
+            let cpu = pinned.then(|| cpus.get(w).copied()).flatten();
+            let work = &work;
+            s.spawn(move || work(cpu));
         }
     });
     bar.finish_and_clear();
@@ -160,7 +168,7 @@ pub fn run(cfg: &RunConfig) -> Result<ShardSummary, String> {
 }
 
 /// Plays one game and makes its result line.
-fn play_one(cfg: &RunConfig, g: &PlannedGame) -> Value {
+fn play_one(cfg: &RunConfig, g: &PlannedGame, cpu: Option<usize>) -> Value {
     let game_dir = cfg.out.join("games").join(format!("{:06}", g.index));
     let args = cfg.spec.play_args(g, &game_dir);
     let replay_args = cfg
@@ -168,7 +176,7 @@ fn play_one(cfg: &RunConfig, g: &PlannedGame) -> Value {
         .play_args(g, Path::new(&format!("out/replay-{:06}", g.index)));
     let replay_command = shell_line("marineblue", &replay_args);
     let t0 = Instant::now();
-    let outcome = run_with_timeout(&cfg.program, &args, GAME_TIMEOUT);
+    let outcome = run_game_process(&cfg.program, &args, GAME_TIMEOUT, cpu);
     let wall = t0.elapsed().as_secs_f64();
     let mut line = json!({
         "index": g.index,
@@ -182,7 +190,10 @@ fn play_one(cfg: &RunConfig, g: &PlannedGame) -> Value {
         "process_wall_seconds": wall,
     });
     let (status, exit, stdout, stderr) = match outcome {
-        Ok((code, out, err)) => (code, code, out, err),
+        Ok(f) => {
+            line["process_cpu_seconds"] = json!(f.cpu_seconds);
+            (f.code, f.code, f.stdout, f.stderr)
+        }
         Err(e) => (None, None, Vec::new(), e.into_bytes()),
     };
     line["exit_code"] = json!(exit);
@@ -288,24 +299,65 @@ fn play_one(cfg: &RunConfig, g: &PlannedGame) -> Value {
     line
 }
 
-/// What a child process left: its exit code (none if killed by a signal
-/// or the deadline), standard output and error.
-type Finished = (Option<i32>, Vec<u8>, Vec<u8>);
+/// What a game's process left.
+#[derive(Debug, Clone, Default)]
+pub struct Finished {
+    /// Its exit code: none if killed by a signal or the deadline.
+    pub code: Option<i32>,
+    pub stdout: Vec<u8>,
+    pub stderr: Vec<u8>,
+    /// Processor seconds it used, user and system, all its threads.
+    pub cpu_seconds: f64,
+}
 
-/// Runs a child with a deadline.
-fn run_with_timeout(
+/// The processors this process may run on (its affinity mask), in order.
+pub fn allowed_cpus() -> Vec<usize> {
+    // SAFETY: sched_getaffinity fills one plain bit set of the size given.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    let size = std::mem::size_of::<libc::cpu_set_t>();
+    if unsafe { libc::sched_getaffinity(0, size, &mut set) } != 0 {
+        return Vec::new();
+    }
+    (0..libc::CPU_SETSIZE as usize)
+        // SAFETY: `cpu` is below CPU_SETSIZE, the set's size.
+        .filter(|&cpu| unsafe { libc::CPU_ISSET(cpu, &set) })
+        .collect()
+}
+
+/// Runs one game's `marineblue play` (or any child) as a campaign does,
+/// with a deadline: Mesa's software rasterizer on the game's own thread
+/// (`LP_NUM_THREADS=1` unless the user set it) and, given `cpu`, the
+/// process kept on that one processor. Its processor time is measured
+/// from the kernel's accounting of the child.
+///
+/// # Errors
+/// The program cannot be started or waited for.
+pub fn run_game_process(
     program: &Path,
     args: &[String],
     timeout: Duration,
+    cpu: Option<usize>,
 ) -> Result<Finished, String> {
     use std::io::Read;
     let mut command = Command::new(program);
-    // One game per core: Mesa's software rasterizer then renders on the
-    // game's own thread, the same frames for ≈ 12 % less processor time than
-    // with its worker threads contending for the same cores. A user's own
-    // setting is kept.
+    // One game per core: the rasterizer's worker threads would only
+    // contend with the other games for the same cores.
     if std::env::var_os("LP_NUM_THREADS").is_none() {
         command.env("LP_NUM_THREADS", "1");
+    }
+    if let Some(cpu) = cpu.filter(|&c| c < libc::CPU_SETSIZE as usize) {
+        use std::os::unix::process::CommandExt;
+        // SAFETY: a zeroed bit set with one bit set, below its size.
+        let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+        unsafe { libc::CPU_SET(cpu, &mut set) };
+        // SAFETY: between fork and exec only sched_setaffinity runs, a
+        // system call on the child itself; a refusal leaves it unpinned.
+        unsafe {
+            command.pre_exec(move || {
+                libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+                Ok(())
+            });
+        }
     }
     let mut child = command
         .args(args)
@@ -330,17 +382,17 @@ fn run_with_timeout(
         }
         b
     });
+    let pid = child.id() as libc::pid_t;
     let t0 = Instant::now();
-    let status = loop {
-        match child.try_wait() {
-            Ok(Some(s)) => break Some(s),
-            Ok(None) if t0.elapsed() > timeout => {
+    let (status, cpu_seconds) = loop {
+        match reap(pid, false)? {
+            Some((status, cpu)) => break (Some(status), cpu),
+            None if t0.elapsed() > timeout => {
                 let _ = child.kill();
-                let _ = child.wait();
-                break None;
+                let cpu = reap(pid, true)?.map_or(0.0, |(_, cpu)| cpu);
+                break (None, cpu);
             }
-            Ok(None) => std::thread::sleep(Duration::from_millis(50)),
-            Err(e) => return Err(e.to_string()),
+            None => std::thread::sleep(Duration::from_millis(50)),
         }
     };
     let stdout = t_out.join().unwrap_or_default();
@@ -356,5 +408,79 @@ fn run_with_timeout(
             }
         }
     }
-    Ok((status.and_then(|s| s.code()), stdout, stderr))
+    Ok(Finished {
+        code: status.and_then(|s| s.code()),
+        stdout,
+        stderr,
+        cpu_seconds,
+    })
+}
+
+/// Waits for child `pid` (`block`: until it ends) and returns how it
+/// ended with the processor seconds it used; `None` while it runs.
+fn reap(pid: libc::pid_t, block: bool) -> Result<Option<(std::process::ExitStatus, f64)>, String> {
+    use std::os::unix::process::ExitStatusExt;
+    loop {
+        let mut status = 0;
+        // SAFETY: wait4 writes one int and one plain struct.
+        let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+        let flags = if block { 0 } else { libc::WNOHANG };
+        let r = unsafe { libc::wait4(pid, &mut status, flags, &mut usage) };
+        if r == pid {
+            let t = |v: libc::timeval| v.tv_sec as f64 + v.tv_usec as f64 * 1e-6;
+            return Ok(Some((
+                std::process::ExitStatus::from_raw(status),
+                t(usage.ru_utime) + t(usage.ru_stime),
+            )));
+        }
+        if r == 0 {
+            return Ok(None);
+        }
+        let e = std::io::Error::last_os_error();
+        if e.kind() != std::io::ErrorKind::Interrupted {
+            return Err(format!("waiting for game process {pid}: {e}"));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_game_process_is_kept_on_its_processor_and_its_time_measured() {
+        let cpus = allowed_cpus();
+        assert!(!cpus.is_empty(), "this process runs on some processor");
+        let cpu = *cpus.last().unwrap_or(&0);
+        // A child that prints where it may run, then spins a little.
+        let script = "grep Cpus_allowed_list /proc/self/status; \
+                      i=0; while [ $i -lt 100000 ]; do i=$((i+1)); done";
+        let f = run_game_process(
+            Path::new("/bin/sh"),
+            &["-c".to_string(), script.to_string()],
+            Duration::from_secs(60),
+            Some(cpu),
+        )
+        .unwrap_or_default();
+        let out = String::from_utf8_lossy(&f.stdout);
+        assert_eq!(f.code, Some(0), "{out}");
+        assert_eq!(
+            out.split_whitespace().nth(1),
+            Some(cpu.to_string().as_str()),
+            "{out}"
+        );
+        assert!(f.cpu_seconds > 0.0, "{}", f.cpu_seconds);
+
+        // One past its deadline is killed, and its time still counted.
+        let f = run_game_process(
+            Path::new("/bin/sh"),
+            &["-c".to_string(), "while :; do :; done".to_string()],
+            Duration::from_millis(300),
+            None,
+        )
+        .unwrap_or_default();
+        assert_eq!(f.code, None);
+        assert!(String::from_utf8_lossy(&f.stderr).contains("killed after"));
+        assert!(f.cpu_seconds > 0.05, "{}", f.cpu_seconds);
+    }
 }

@@ -10,8 +10,9 @@ use super::RenderError;
 
 const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
-/// Instance capacity per mesh (the default scene draws ≈ 80 boxes and 34 cylinders).
-pub const MAX_INSTANCES: usize = 512;
+/// Instance capacity per mesh (the default scene draws ≈ 80 boxes and 34
+/// cylinders; a kept frame's regions may list one visual once each).
+pub const MAX_INSTANCES: usize = 1024;
 
 /// Per-instance data: model matrix (mm), albedo, scale.
 #[repr(C)]
@@ -50,6 +51,15 @@ pub struct Region {
     pub y: u32,
     pub width: u32,
     pub height: u32,
+}
+
+/// A region of the kept frame to redraw, and the runs of the instance
+/// lists that can cover it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Batch {
+    pub region: Region,
+    pub cubes: std::ops::Range<u32>,
+    pub cylinders: std::ops::Range<u32>,
 }
 
 /// The render targets of one size: multisampled colour, resolve, depth and
@@ -378,35 +388,45 @@ impl Gpu {
     /// Redraws the kept frame of watching frames, which stays on the device
     /// between calls, and writes what was drawn into `rgb` (the kept
     /// frame's pixels, width × height × 3). `None`: the whole frame,
-    /// anti-aliased. `Some(regions)`: only those regions, each cleared to
-    /// the background and drawn in one sample per pixel, in one pass; the
-    /// rest of the kept frame, and of `rgb`, is left as it was.
+    /// anti-aliased. `Some(batches)`: only their regions, each cleared to
+    /// the background and drawn from its own runs of the instance lists in
+    /// one sample per pixel, all in one pass; the rest of the kept frame,
+    /// and of `rgb`, is left as it was.
     pub fn redraw_kept(
         &mut self,
         list: DrawList<'_>,
-        regions: Option<&[Region]>,
+        batches: Option<&[Batch]>,
         rgb: &mut [u8],
     ) -> Result<(), RenderError> {
-        if regions.is_some_and(|r| r.is_empty()) {
+        if batches.is_some_and(|b| b.is_empty()) {
             return Ok(());
         }
-        let fits = |r: &Region| {
+        let fits = |b: &Batch| {
+            let r = &b.region;
             r.width > 0
                 && r.height > 0
                 && r.x.checked_add(r.width).is_some_and(|x| x <= self.width)
                 && r.y.checked_add(r.height).is_some_and(|y| y <= self.height)
+                && b.cubes.start <= b.cubes.end
+                && b.cubes.end as usize <= list.cubes.len()
+                && b.cylinders.start <= b.cylinders.end
+                && b.cylinders.end as usize <= list.cylinders.len()
         };
-        if let Some(bad) = regions.and_then(|rs| rs.iter().find(|r| !fits(r))) {
+        if let Some(bad) = batches.and_then(|bs| bs.iter().find(|b| !fits(b))) {
             return Err(RenderError::Device(format!(
-                "region {bad:?} does not fit a {}×{} frame",
-                self.width, self.height
+                "region {bad:?} does not fit a {}×{} frame and its {} boxes and {} cylinders",
+                self.width,
+                self.height,
+                list.cubes.len(),
+                list.cylinders.len()
             )));
         }
         self.upload(&list, rgb)?;
         let whole = [Region::whole(self.width, self.height)];
         let mut enc = self.device.create_command_encoder(&Default::default());
         let kept = &self.kept;
-        let copied: &[Region] = match regions {
+        let regions: Vec<Region>;
+        let copied: &[Region] = match batches {
             None => {
                 let (view, resolve, depth) = match &self.full.msaa_view {
                     Some(msaa) => (msaa, Some(&kept.view), &self.full.depth_view),
@@ -415,22 +435,23 @@ impl Gpu {
                 self.scene_pass(&mut enc, &list, view, resolve, depth, None);
                 &whole
             }
-            Some(regions) => {
+            Some(batches) => {
                 self.scene_pass(
                     &mut enc,
                     &list,
                     &kept.view,
                     None,
                     &kept.depth_view,
-                    Some(regions),
+                    Some(batches),
                 );
+                regions = batches.iter().map(|b| b.region).collect();
                 // Copied region by region while they fit the buffer.
                 let bytes: u64 = regions
                     .iter()
                     .map(|r| readback_bytes(r.width, r.height))
                     .sum();
                 if bytes <= kept.readback.size() {
-                    regions
+                    &regions
                 } else {
                     &whole
                 }
@@ -468,9 +489,9 @@ impl Gpu {
     }
 
     /// One render pass of the scene into `view` (resolved into `resolve`
-    /// when given). With `regions`, colour is loaded and only the regions
-    /// are cleared to the background and drawn (scissored, one sample);
-    /// otherwise the whole target is.
+    /// when given). With `batches`, colour is loaded and only their regions
+    /// are cleared to the background and drawn (scissored, one sample, each
+    /// from its own instances); otherwise the whole target is.
     fn scene_pass(
         &self,
         enc: &mut wgpu::CommandEncoder,
@@ -478,12 +499,12 @@ impl Gpu {
         view: &wgpu::TextureView,
         resolve: Option<&wgpu::TextureView>,
         depth: &wgpu::TextureView,
-        regions: Option<&[Region]>,
+        batches: Option<&[Batch]>,
     ) {
         let [r, g, b] = list.background;
         // Regions are cleared by the fill, colour and depth: the rest of the
         // targets is left untouched.
-        let (load, load_depth) = match regions {
+        let (load, load_depth) = match batches {
             Some(_) => (wgpu::LoadOp::Load, wgpu::LoadOp::Load),
             None => (
                 wgpu::LoadOp::Clear(wgpu::Color { r, g, b, a: 1.0 }),
@@ -514,25 +535,34 @@ impl Gpu {
             multiview_mask: None,
         });
         pass.set_bind_group(0, &self.bind_group, &[]);
-        let draw_scene = |pass: &mut wgpu::RenderPass<'_>, pipeline: &wgpu::RenderPipeline| {
+        let draw_scene = |pass: &mut wgpu::RenderPass<'_>,
+                          pipeline: &wgpu::RenderPipeline,
+                          cylinders: std::ops::Range<u32>,
+                          cubes: std::ops::Range<u32>| {
             pass.set_pipeline(pipeline);
             // Pieces first: they are nearest the camera.
             pass.set_vertex_buffer(0, self.cylinder.0.slice(..));
             pass.set_vertex_buffer(1, self.cylinder_instances.slice(..));
-            pass.draw(0..self.cylinder.1, 0..list.cylinders.len() as u32);
+            pass.draw(0..self.cylinder.1, cylinders);
             pass.set_vertex_buffer(0, self.cube.0.slice(..));
             pass.set_vertex_buffer(1, self.cube_instances.slice(..));
-            pass.draw(0..self.cube.1, 0..list.cubes.len() as u32);
+            pass.draw(0..self.cube.1, cubes);
         };
-        match regions {
-            None => draw_scene(&mut pass, &self.pipeline),
-            Some(regions) => {
+        match batches {
+            None => draw_scene(
+                &mut pass,
+                &self.pipeline,
+                0..list.cylinders.len() as u32,
+                0..list.cubes.len() as u32,
+            ),
+            Some(batches) => {
                 let single = self.single_sample.as_ref().unwrap_or(&self.pipeline);
-                for r in regions {
+                for b in batches {
+                    let r = &b.region;
                     pass.set_scissor_rect(r.x, r.y, r.width, r.height);
                     pass.set_pipeline(&self.fill);
                     pass.draw(0..3, 0..1);
-                    draw_scene(&mut pass, single);
+                    draw_scene(&mut pass, single, b.cylinders.clone(), b.cubes.clone());
                 }
             }
         }

@@ -78,6 +78,8 @@ pub struct Camera {
     visuals: Vec<Visual>,
     cubes: Vec<Instance>,
     cylinders: Vec<Instance>,
+    /// The regions of a kept frame being redrawn, each with its instances.
+    batches: Vec<gpu::Batch>,
     post: post::PostProcess,
     /// The last watching frame at the nominal pose and light (`watch_into`).
     kept: Option<reuse::KeptFrame>,
@@ -112,6 +114,7 @@ impl Camera {
             visuals: Vec::with_capacity(256),
             cubes: Vec::with_capacity(gpu::MAX_INSTANCES),
             cylinders: Vec::with_capacity(gpu::MAX_INSTANCES),
+            batches: Vec::new(),
             post: post::PostProcess::new(w, h, &scene.randomization),
             kept: None,
         })
@@ -319,39 +322,31 @@ impl Camera {
         };
         // Front to back (last visuals are nearest: hand, arm, pieces, squares,
         // board, table), so early depth rejection saves most of the overdraw.
-        // Regions of a kept frame draw only what can cover one of them.
-        let regions = match target {
-            Target::Kept(Some(regions)) => regions,
-            _ => &[],
-        };
+        // Each region of a kept frame draws only what can cover it: its own
+        // run of instances, one after another's in the buffers.
+        self.batches.clear();
         let project = model.projector();
-        for v in visuals.iter().rev() {
-            if !regions.is_empty() && !reuse::covers_any(&project, model, v, regions) {
-                continue;
+        match target {
+            Target::Kept(Some(regions)) => {
+                for r in regions {
+                    let (cubes, cylinders) = (self.cubes.len(), self.cylinders.len());
+                    for v in visuals.iter().rev() {
+                        if reuse::covers_any(&project, model, v, std::slice::from_ref(r)) {
+                            push_instance(v, &mut self.cubes, &mut self.cylinders);
+                        }
+                    }
+                    self.batches.push(gpu::Batch {
+                        region: *r,
+                        cubes: cubes as u32..self.cubes.len() as u32,
+                        cylinders: cylinders as u32..self.cylinders.len() as u32,
+                    });
+                }
             }
-            let (scale, list) = match v.shape {
-                VisualShape::Cuboid { half } => ([half.x, half.y, half.z], &mut self.cubes),
-                VisualShape::Cylinder {
-                    radius,
-                    half_height,
-                } => ([radius, radius, half_height], &mut self.cylinders),
-            };
-            let iso = board_from_visual_mm(v);
-            let s_mm = scale.map(|s| s as f64 * 1e3);
-            let m = iso.to_homogeneous()
-                * Matrix4::new_nonuniform_scaling(&nalgebra::Vector3::new(
-                    s_mm[0], s_mm[1], s_mm[2],
-                ));
-            list.push(Instance {
-                model: to_cols(&m),
-                color: [
-                    v.rgb[0] as f32 / 255.0,
-                    v.rgb[1] as f32 / 255.0,
-                    v.rgb[2] as f32 / 255.0,
-                    1.0,
-                ],
-                scale: [s_mm[0] as f32, s_mm[1] as f32, s_mm[2] as f32, 0.0],
-            });
+            _ => {
+                for v in visuals.iter().rev() {
+                    push_instance(v, &mut self.cubes, &mut self.cylinders);
+                }
+            }
         }
         let uniform = FrameUniform {
             view_proj: to_cols(&model.clip_from_board()),
@@ -382,9 +377,35 @@ impl Camera {
         };
         match target {
             Target::Frame => self.gpu.draw(list, rgb),
-            Target::Kept(regions) => self.gpu.redraw_kept(list, regions, rgb),
+            Target::Kept(None) => self.gpu.redraw_kept(list, None, rgb),
+            Target::Kept(Some(_)) => self.gpu.redraw_kept(list, Some(&self.batches), rgb),
         }
     }
+}
+
+/// Appends a visual's instance (board frame, mm) to its mesh's list.
+fn push_instance(v: &Visual, cubes: &mut Vec<Instance>, cylinders: &mut Vec<Instance>) {
+    let (scale, list) = match v.shape {
+        VisualShape::Cuboid { half } => ([half.x, half.y, half.z], cubes),
+        VisualShape::Cylinder {
+            radius,
+            half_height,
+        } => ([radius, radius, half_height], cylinders),
+    };
+    let iso = board_from_visual_mm(v);
+    let s_mm = scale.map(|s| s as f64 * 1e3);
+    let m = iso.to_homogeneous()
+        * Matrix4::new_nonuniform_scaling(&nalgebra::Vector3::new(s_mm[0], s_mm[1], s_mm[2]));
+    list.push(Instance {
+        model: to_cols(&m),
+        color: [
+            v.rgb[0] as f32 / 255.0,
+            v.rgb[1] as f32 / 255.0,
+            v.rgb[2] as f32 / 255.0,
+            1.0,
+        ],
+        scale: [s_mm[0] as f32, s_mm[1] as f32, s_mm[2] as f32, 0.0],
+    });
 }
 
 /// One frame's light: the lamp's gain, the exposure and the white balance.

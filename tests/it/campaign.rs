@@ -68,6 +68,9 @@ fn a_campaign_sharded_in_two_processes_merges_resumes_and_keeps_every_game() {
     assert_eq!(r["unrecovered_faults"], 0, "{r}");
     assert_eq!(r["placement_by_scene"].as_array().unwrap().len(), 2, "{r}");
     assert!(r["max_placement_error_mm"].as_f64().unwrap() > 0.0, "{r}");
+    // Each game's processor time, from the kernel's accounting of its process.
+    assert!(r["cpu_seconds_mean"].as_f64().unwrap() > 0.0, "{r}");
+    assert!(r["games_per_core_hour"].as_f64().unwrap() > 0.0, "{r}");
     let page = std::fs::read_to_string(out.join("report.html")).unwrap();
     assert!(
         page.contains("<svg") && page.contains("placement error"),
