@@ -14,6 +14,14 @@ const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 /// cylinders; a kept frame's regions may list one visual once each).
 pub const MAX_INSTANCES: usize = 1024;
 
+/// Bytes between the frame uniforms of the parts of one frame (the
+/// alignment of a dynamic uniform offset).
+const UNIFORM_SLOT: u64 = 256;
+/// Most parts a whole frame is drawn in ([`Gpu::draw_parts`]).
+pub const MAX_PARTS: usize = 6;
+/// Part targets of this many sizes are kept.
+const PART_SIZES_KEPT: usize = 8;
+
 /// Per-instance data: model matrix (mm), albedo, scale.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Pod, Zeroable)]
@@ -62,6 +70,15 @@ pub struct Batch {
     pub cylinders: std::ops::Range<u32>,
 }
 
+/// A part of a whole frame drawn on its own ([`Gpu::draw_parts`]): its
+/// region, what can cover it, and the frame's uniforms with the
+/// projection that maps that region onto a target of the region's size.
+#[derive(Debug, Clone)]
+pub struct Part {
+    pub batch: Batch,
+    pub uniform: FrameUniform,
+}
+
 /// The render targets of one size: multisampled colour, resolve, depth and
 /// the readback buffer.
 struct Targets {
@@ -92,6 +109,9 @@ pub struct Gpu {
     full: Targets,
     /// The kept frame of watching frames.
     kept: KeptTarget,
+    /// Targets of the parts of whole frames, by size, the latest used last.
+    parts: Vec<((u32, u32), Targets)>,
+    samples: u32,
     width: u32,
     height: u32,
 }
@@ -211,8 +231,8 @@ impl Gpu {
             ),
         });
         let uniform = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("frame uniform"),
-            size: std::mem::size_of::<FrameUniform>() as u64,
+            label: Some("frame uniforms"),
+            size: UNIFORM_SLOT * (1 + MAX_PARTS as u64),
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
@@ -223,8 +243,10 @@ impl Gpu {
                 visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
                 ty: wgpu::BindingType::Buffer {
                     ty: wgpu::BufferBindingType::Uniform,
-                    has_dynamic_offset: false,
-                    min_binding_size: None,
+                    has_dynamic_offset: true,
+                    min_binding_size: wgpu::BufferSize::new(
+                        std::mem::size_of::<FrameUniform>() as u64
+                    ),
                 },
                 count: None,
             }],
@@ -234,7 +256,11 @@ impl Gpu {
             layout: &bgl,
             entries: &[wgpu::BindGroupEntry {
                 binding: 0,
-                resource: uniform.as_entire_binding(),
+                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                    buffer: &uniform,
+                    offset: 0,
+                    size: wgpu::BufferSize::new(std::mem::size_of::<FrameUniform>() as u64),
+                }),
             }],
         });
         let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
@@ -365,6 +391,8 @@ impl Gpu {
             fill,
             full,
             kept,
+            parts: Vec::new(),
+            samples,
             width,
             height,
         })
@@ -380,6 +408,159 @@ impl Gpu {
             None => (&self.full.resolve_view, None),
         };
         self.scene_pass(&mut enc, &list, view, resolve, &self.full.depth_view, None);
+        let whole = [Region::whole(self.width, self.height)];
+        let layout = copy_regions(&mut enc, &self.full.resolve, &self.full.readback, &whole);
+        self.submit_and_read(enc, &self.full.readback, &layout, rgb)
+    }
+
+    /// Draws a whole frame in parts and writes it into `rgb` (width ×
+    /// height × 3): the frame is cleared to the background, and each part
+    /// is drawn (anti-aliased) into targets of its own size, with its own
+    /// projection and instances, and copied into place. Where nothing but
+    /// the background shows, the multisampled targets are neither cleared
+    /// nor resolved: that is where a whole frame's time goes on a software
+    /// rasterizer. Parts must cover every pixel anything but the
+    /// background can cover.
+    pub fn draw_parts(
+        &mut self,
+        list: DrawList<'_>,
+        parts: &[Part],
+        rgb: &mut [u8],
+    ) -> Result<(), RenderError> {
+        if parts.len() > MAX_PARTS {
+            return Err(RenderError::Device(format!(
+                "{} parts of a frame, at most {MAX_PARTS}",
+                parts.len()
+            )));
+        }
+        let fits = |p: &Part| {
+            let (r, b) = (&p.batch.region, &p.batch);
+            r.width > 0
+                && r.height > 0
+                && r.x.checked_add(r.width).is_some_and(|x| x <= self.width)
+                && r.y.checked_add(r.height).is_some_and(|y| y <= self.height)
+                && b.cubes.start <= b.cubes.end
+                && b.cubes.end as usize <= list.cubes.len()
+                && b.cylinders.start <= b.cylinders.end
+                && b.cylinders.end as usize <= list.cylinders.len()
+        };
+        if let Some(bad) = parts.iter().find(|p| !fits(p)) {
+            return Err(RenderError::Device(format!(
+                "part {:?} does not fit a {}×{} frame and its {} boxes and {} cylinders",
+                bad.batch,
+                self.width,
+                self.height,
+                list.cubes.len(),
+                list.cylinders.len()
+            )));
+        }
+        self.upload(&list, rgb)?;
+        for (k, p) in parts.iter().enumerate() {
+            self.queue.write_buffer(
+                &self.uniform,
+                UNIFORM_SLOT * (1 + k as u64),
+                bytemuck::bytes_of(&p.uniform),
+            );
+        }
+        for p in parts {
+            let size = (p.batch.region.width, p.batch.region.height);
+            match self.parts.iter().position(|(s, _)| *s == size) {
+                Some(i) => {
+                    let t = self.parts.remove(i);
+                    self.parts.push(t);
+                }
+                None => {
+                    if self.parts.len() >= PART_SIZES_KEPT {
+                        self.parts.remove(0);
+                    }
+                    let t = Targets::new(&self.device, size.0, size.1, self.samples);
+                    self.parts.push((size, t));
+                }
+            }
+        }
+        let mut enc = self.device.create_command_encoder(&Default::default());
+        let [r, g, b] = list.background;
+        // The background: one sample per pixel, nothing drawn.
+        drop(enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("background"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: &self.full.resolve_view,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(wgpu::Color { r, g, b, a: 1.0 }),
+                    store: wgpu::StoreOp::Store,
+                },
+            })],
+            depth_stencil_attachment: None,
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        }));
+        for (k, p) in parts.iter().enumerate() {
+            let size = (p.batch.region.width, p.batch.region.height);
+            let Some((_, t)) = self.parts.iter().find(|(s, _)| *s == size) else {
+                continue;
+            };
+            let (view, resolve) = match &t.msaa_view {
+                Some(msaa) => (msaa, Some(&t.resolve_view)),
+                None => (&t.resolve_view, None),
+            };
+            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("part"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view,
+                    depth_slice: None,
+                    resolve_target: resolve,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color { r, g, b, a: 1.0 }),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &t.depth_view,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Store,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_bind_group(
+                0,
+                &self.bind_group,
+                &[(UNIFORM_SLOT * (1 + k as u64)) as u32],
+            );
+            self.draw_instances(
+                &mut pass,
+                &self.pipeline,
+                p.batch.cylinders.clone(),
+                p.batch.cubes.clone(),
+            );
+            drop(pass);
+            let r = &p.batch.region;
+            enc.copy_texture_to_texture(
+                t.resolve.as_image_copy(),
+                wgpu::TexelCopyTextureInfo {
+                    texture: &self.full.resolve,
+                    mip_level: 0,
+                    origin: wgpu::Origin3d {
+                        x: r.x,
+                        y: r.y,
+                        z: 0,
+                    },
+                    aspect: wgpu::TextureAspect::All,
+                },
+                wgpu::Extent3d {
+                    width: r.width,
+                    height: r.height,
+                    depth_or_array_layers: 1,
+                },
+            );
+        }
         let whole = [Region::whole(self.width, self.height)];
         let layout = copy_regions(&mut enc, &self.full.resolve, &self.full.readback, &whole);
         self.submit_and_read(enc, &self.full.readback, &layout, rgb)
@@ -534,22 +715,9 @@ impl Gpu {
             occlusion_query_set: None,
             multiview_mask: None,
         });
-        pass.set_bind_group(0, &self.bind_group, &[]);
-        let draw_scene = |pass: &mut wgpu::RenderPass<'_>,
-                          pipeline: &wgpu::RenderPipeline,
-                          cylinders: std::ops::Range<u32>,
-                          cubes: std::ops::Range<u32>| {
-            pass.set_pipeline(pipeline);
-            // Pieces first: they are nearest the camera.
-            pass.set_vertex_buffer(0, self.cylinder.0.slice(..));
-            pass.set_vertex_buffer(1, self.cylinder_instances.slice(..));
-            pass.draw(0..self.cylinder.1, cylinders);
-            pass.set_vertex_buffer(0, self.cube.0.slice(..));
-            pass.set_vertex_buffer(1, self.cube_instances.slice(..));
-            pass.draw(0..self.cube.1, cubes);
-        };
+        pass.set_bind_group(0, &self.bind_group, &[0]);
         match batches {
-            None => draw_scene(
+            None => self.draw_instances(
                 &mut pass,
                 &self.pipeline,
                 0..list.cylinders.len() as u32,
@@ -562,10 +730,28 @@ impl Gpu {
                     pass.set_scissor_rect(r.x, r.y, r.width, r.height);
                     pass.set_pipeline(&self.fill);
                     pass.draw(0..3, 0..1);
-                    draw_scene(&mut pass, single, b.cylinders.clone(), b.cubes.clone());
+                    self.draw_instances(&mut pass, single, b.cylinders.clone(), b.cubes.clone());
                 }
             }
         }
+    }
+
+    /// Draws runs of the instance lists with `pipeline`: pieces first, as
+    /// they are nearest the camera.
+    fn draw_instances(
+        &self,
+        pass: &mut wgpu::RenderPass<'_>,
+        pipeline: &wgpu::RenderPipeline,
+        cylinders: std::ops::Range<u32>,
+        cubes: std::ops::Range<u32>,
+    ) {
+        pass.set_pipeline(pipeline);
+        pass.set_vertex_buffer(0, self.cylinder.0.slice(..));
+        pass.set_vertex_buffer(1, self.cylinder_instances.slice(..));
+        pass.draw(0..self.cylinder.1, cylinders);
+        pass.set_vertex_buffer(0, self.cube.0.slice(..));
+        pass.set_vertex_buffer(1, self.cube_instances.slice(..));
+        pass.draw(0..self.cube.1, cubes);
     }
 
     /// Submits `enc`, waits for it, and writes the regions `layout` says
@@ -730,7 +916,9 @@ impl Targets {
             "frame",
             COLOR_FORMAT,
             1,
-            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+            wgpu::TextureUsages::RENDER_ATTACHMENT
+                | wgpu::TextureUsages::COPY_SRC
+                | wgpu::TextureUsages::COPY_DST,
         );
         let resolve_view = resolve.create_view(&Default::default());
         let msaa_view = (samples > 1).then(|| {

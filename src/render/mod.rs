@@ -80,6 +80,8 @@ pub struct Camera {
     cylinders: Vec<Instance>,
     /// The regions of a kept frame being redrawn, each with its instances.
     batches: Vec<gpu::Batch>,
+    /// Whole frames drawn in parts ([`Camera::draw_frames_in_parts`]).
+    frames_in_parts: bool,
     post: post::PostProcess,
     /// The last watching frame at the nominal pose and light (`watch_into`).
     kept: Option<reuse::KeptFrame>,
@@ -115,6 +117,7 @@ impl Camera {
             cubes: Vec::with_capacity(gpu::MAX_INSTANCES),
             cylinders: Vec::with_capacity(gpu::MAX_INSTANCES),
             batches: Vec::new(),
+            frames_in_parts: true,
             post: post::PostProcess::new(w, h, &scene.randomization),
             kept: None,
         })
@@ -320,34 +323,6 @@ impl Camera {
             }
             _ => ([0.0; 3], visuals),
         };
-        // Front to back (last visuals are nearest: hand, arm, pieces, squares,
-        // board, table), so early depth rejection saves most of the overdraw.
-        // Each region of a kept frame draws only what can cover it: its own
-        // run of instances, one after another's in the buffers.
-        self.batches.clear();
-        let project = model.projector();
-        match target {
-            Target::Kept(Some(regions)) => {
-                for r in regions {
-                    let (cubes, cylinders) = (self.cubes.len(), self.cylinders.len());
-                    for v in visuals.iter().rev() {
-                        if reuse::covers_any(&project, model, v, std::slice::from_ref(r)) {
-                            push_instance(v, &mut self.cubes, &mut self.cylinders);
-                        }
-                    }
-                    self.batches.push(gpu::Batch {
-                        region: *r,
-                        cubes: cubes as u32..self.cubes.len() as u32,
-                        cylinders: cylinders as u32..self.cylinders.len() as u32,
-                    });
-                }
-            }
-            _ => {
-                for v in visuals.iter().rev() {
-                    push_instance(v, &mut self.cubes, &mut self.cylinders);
-                }
-            }
-        }
         let uniform = FrameUniform {
             view_proj: to_cols(&model.clip_from_board()),
             light: [
@@ -369,18 +344,111 @@ impl Camera {
                 1.0,
             ],
         };
+        // A whole frame is drawn in parts where only some of it shows more
+        // than the background.
+        let parts = match target {
+            Target::Frame if self.frames_in_parts => {
+                reuse::content_regions(model, visuals, gpu::MAX_PARTS)
+            }
+            _ => None,
+        };
+        // Front to back (last visuals are nearest: hand, arm, pieces, squares,
+        // board, table), so early depth rejection saves most of the overdraw.
+        // Each region of a kept frame, and each part of a whole frame, draws
+        // only what can cover it: its own run of instances, one after
+        // another's in the buffers.
+        self.batches.clear();
+        let project = model.projector();
+        let regions = match (target, parts.as_deref()) {
+            (Target::Kept(Some(regions)), _) | (Target::Frame, Some(regions)) => Some(regions),
+            _ => None,
+        };
+        match regions {
+            Some(regions) => {
+                for r in regions {
+                    let (cubes, cylinders) = (self.cubes.len(), self.cylinders.len());
+                    for v in visuals.iter().rev() {
+                        if reuse::covers_any(&project, model, v, std::slice::from_ref(r)) {
+                            push_instance(v, &mut self.cubes, &mut self.cylinders);
+                        }
+                    }
+                    self.batches.push(gpu::Batch {
+                        region: *r,
+                        cubes: cubes as u32..self.cubes.len() as u32,
+                        cylinders: cylinders as u32..self.cylinders.len() as u32,
+                    });
+                }
+            }
+            None => {
+                for v in visuals.iter().rev() {
+                    push_instance(v, &mut self.cubes, &mut self.cylinders);
+                }
+            }
+        }
         let list = gpu::DrawList {
             uniform: &uniform,
             cubes: &self.cubes,
             cylinders: &self.cylinders,
             background,
         };
-        match target {
-            Target::Frame => self.gpu.draw(list, rgb),
-            Target::Kept(None) => self.gpu.redraw_kept(list, None, rgb),
-            Target::Kept(Some(_)) => self.gpu.redraw_kept(list, Some(&self.batches), rgb),
+        match (target, parts) {
+            (Target::Frame, Some(_)) => {
+                let clip = model.clip_from_board();
+                let parts: Vec<gpu::Part> = self
+                    .batches
+                    .iter()
+                    .map(|b| gpu::Part {
+                        batch: b.clone(),
+                        uniform: FrameUniform {
+                            view_proj: to_cols(
+                                &(part_from_frame(&b.region, model.width, model.height) * clip),
+                            ),
+                            ..uniform
+                        },
+                    })
+                    .collect();
+                self.gpu.draw_parts(list, &parts, rgb)
+            }
+            (Target::Frame, None) => self.gpu.draw(list, rgb),
+            (Target::Kept(None), _) => self.gpu.redraw_kept(list, None, rgb),
+            (Target::Kept(Some(_)), _) => self.gpu.redraw_kept(list, Some(&self.batches), rgb),
         }
     }
+
+    /// Whether whole frames are drawn in parts where only some of the
+    /// frame shows more than the background (the default): the same
+    /// frame, for less work on a software rasterizer. `false`: each is
+    /// one draw of the whole frame.
+    pub fn draw_frames_in_parts(&mut self, on: bool) {
+        self.frames_in_parts = on;
+    }
+}
+
+/// clip of a part ← clip of the whole frame: the projection that maps
+/// `region` of a `width` × `height` frame onto a target of the region's
+/// size.
+fn part_from_frame(region: &Region, width: u32, height: u32) -> Matrix4<f64> {
+    let (w, h) = (width as f64, height as f64);
+    let (x0, y0) = (region.x as f64, region.y as f64);
+    let (pw, ph) = (region.width as f64, region.height as f64);
+    Matrix4::new(
+        w / pw,
+        0.0,
+        0.0,
+        (w - 2.0 * x0 - pw) / pw,
+        0.0,
+        h / ph,
+        0.0,
+        (ph - h + 2.0 * y0) / ph,
+        0.0,
+        0.0,
+        1.0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        1.0,
+    )
 }
 
 /// Appends a visual's instance (board frame, mm) to its mesh's list.
@@ -515,4 +583,32 @@ fn to_cols(m: &Matrix4<f64>) -> [[f32; 4]; 4] {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_part_sees_its_region_of_the_frame_at_its_own_origin() {
+        let scene = Scene::default_scene();
+        let model = CameraModel::new(&scene.camera, [0.3, -0.2, 0.1], [0.001, 0.0, -0.002]);
+        let region = Region {
+            x: 128,
+            y: 64,
+            width: 384,
+            height: 352,
+        };
+        let clip = part_from_frame(&region, model.width, model.height) * model.clip_from_board();
+        for p in [[0.0, 0.0, 0.0], [120.0, 90.0, 30.0], [-15.0, 250.0, 4.0]] {
+            let [x, y] = model.project(p).unwrap();
+            let c = clip * nalgebra::Vector4::new(p[0], p[1], p[2], 1.0);
+            let (px, py) = (
+                (c.x / c.w + 1.0) * 0.5 * region.width as f64,
+                (1.0 - c.y / c.w) * 0.5 * region.height as f64,
+            );
+            assert!((px - (x - 128.0)).abs() < 1e-9, "{px} vs {x}");
+            assert!((py - (y - 64.0)).abs() < 1e-9, "{py} vs {y}");
+        }
+    }
 }

@@ -27,6 +27,15 @@ const STEP_PX: [u32; 2] = [8, 8];
 /// pixels: a region's own cost (its fill and draw calls, scissored in one
 /// pass) is that of a few thousand pixels.
 const MERGE_PX: f64 = 4_000.0;
+/// Parts of a whole frame are this many pixels in steps (their targets are
+/// kept by size, so sizes are few).
+const PART_STEP_PX: [u32; 2] = [64, 32];
+/// Two parts of a whole frame are drawn as one where that draws at most
+/// this many more pixels: a part's own cost is its pass, its clear and its
+/// resolve.
+const PART_MERGE_PX: f64 = 16_000.0;
+/// Above this share of the frame, parts cost more than one whole draw.
+const PARTS_AT_MOST: f64 = 0.85;
 /// Above this share of the frame, one whole redraw is cheaper than parts.
 const MOST_OF_THE_FRAME: f64 = 0.5;
 
@@ -72,7 +81,7 @@ impl KeptFrame {
                 }
             }
         }
-        let boxes = merged(boxes);
+        let boxes = merged(boxes, MERGE_PX);
         let frame = self.width as f64 * self.height as f64;
         let area: f64 = boxes.iter().map(|b| (b[2] - b[0]) * (b[3] - b[1])).sum();
         if area > MOST_OF_THE_FRAME * frame {
@@ -81,7 +90,7 @@ impl KeptFrame {
         Some(
             boxes
                 .iter()
-                .map(|b| region_of(b, self.width, self.height))
+                .map(|b| region_of(b, self.width, self.height, STEP_PX))
                 .collect(),
         )
     }
@@ -140,6 +149,61 @@ fn outline(
     Some((b[0] < b[2] && b[1] < b[3]).then_some(b))
 }
 
+/// The regions of a whole frame that `visuals` can cover, at most `max`,
+/// to draw it in parts (everywhere else shows the background); `None`
+/// where one whole draw is cheaper (the parts would cover most of the
+/// frame) or a visual lies partly behind the camera.
+pub fn content_regions(model: &CameraModel, visuals: &[Visual], max: usize) -> Option<Vec<Region>> {
+    let project = model.projector();
+    let mut boxes = Vec::with_capacity(visuals.len());
+    for v in visuals {
+        if let Some(b) = outline(&project, model, v)? {
+            boxes.push(b);
+        }
+    }
+    let area = |b: &[f64; 4]| (b[2] - b[0]) * (b[3] - b[1]);
+    let mut boxes = merged(boxes, PART_MERGE_PX);
+    while boxes.len() > max.max(1) {
+        // The two that cost least drawn as one.
+        let mut best = (f64::INFINITY, 0, 1);
+        for i in 0..boxes.len() {
+            for j in i + 1..boxes.len() {
+                let (a, b) = (&boxes[i], &boxes[j]);
+                let u = [
+                    a[0].min(b[0]),
+                    a[1].min(b[1]),
+                    a[2].max(b[2]),
+                    a[3].max(b[3]),
+                ];
+                let extra = area(&u) - area(a) - area(b);
+                if extra < best.0 {
+                    best = (extra, i, j);
+                }
+            }
+        }
+        let (_, i, j) = best;
+        let b = boxes.swap_remove(j);
+        let a = &mut boxes[i];
+        *a = [
+            a[0].min(b[0]),
+            a[1].min(b[1]),
+            a[2].max(b[2]),
+            a[3].max(b[3]),
+        ];
+        boxes = merged(boxes, PART_MERGE_PX);
+    }
+    let regions: Vec<Region> = boxes
+        .iter()
+        .map(|b| region_of(b, model.width, model.height, PART_STEP_PX))
+        .collect();
+    let covered: f64 = regions
+        .iter()
+        .map(|r| r.width as f64 * r.height as f64)
+        .sum();
+    let frame = model.width as f64 * model.height as f64;
+    (covered <= PARTS_AT_MOST * frame).then_some(regions)
+}
+
 /// Whether a visual can cover any pixel of one of `regions` (one partly
 /// behind the camera is taken to); `project` is `model`'s
 /// [`CameraModel::projector`].
@@ -161,8 +225,9 @@ pub fn covers_any(
     }
 }
 
-/// Boxes merged until none overlaps another, or would cost less drawn as one.
-fn merged(mut boxes: Vec<[f64; 4]>) -> Vec<[f64; 4]> {
+/// Boxes merged until none overlaps another, or would cost less drawn as
+/// one (a union at most `merge_px` larger than the two).
+fn merged(mut boxes: Vec<[f64; 4]>, merge_px: f64) -> Vec<[f64; 4]> {
     let area = |b: &[f64; 4]| (b[2] - b[0]) * (b[3] - b[1]);
     let union = |a: &[f64; 4], b: &[f64; 4]| {
         [
@@ -176,7 +241,7 @@ fn merged(mut boxes: Vec<[f64; 4]>) -> Vec<[f64; 4]> {
         for i in 0..boxes.len() {
             for j in i + 1..boxes.len() {
                 let u = union(&boxes[i], &boxes[j]);
-                if area(&u) <= area(&boxes[i]) + area(&boxes[j]) + MERGE_PX {
+                if area(&u) <= area(&boxes[i]) + area(&boxes[j]) + merge_px {
                     boxes[i] = u;
                     boxes.swap_remove(j);
                     continue 'again;
@@ -187,9 +252,9 @@ fn merged(mut boxes: Vec<[f64; 4]>) -> Vec<[f64; 4]> {
     }
 }
 
-/// The region drawn for a box: its size rounded up to [`STEP_PX`], moved
-/// back inside the frame where the rounding took it past an edge.
-fn region_of(b: &[f64; 4], width: u32, height: u32) -> Region {
+/// The region drawn for a box: its size rounded up to `step`, moved back
+/// inside the frame where the rounding took it past an edge.
+fn region_of(b: &[f64; 4], width: u32, height: u32, step: [u32; 2]) -> Region {
     let fit = |lo: f64, hi: f64, step: u32, size: u32| {
         let len = ((hi - lo) as u32)
             .div_ceil(step)
@@ -198,8 +263,8 @@ fn region_of(b: &[f64; 4], width: u32, height: u32) -> Region {
         let start = (lo as u32).min(size - len);
         (start, len)
     };
-    let (x, w) = fit(b[0], b[2], STEP_PX[0], width);
-    let (y, h) = fit(b[1], b[3], STEP_PX[1], height);
+    let (x, w) = fit(b[0], b[2], step[0], width);
+    let (y, h) = fit(b[1], b[3], step[1], height);
     Region {
         x,
         y,
@@ -481,21 +546,24 @@ mod tests {
 
     #[test]
     fn regions_are_rounded_to_their_steps_inside_the_frame() {
-        let r = region_of(&[603.0, 461.0, 640.0, 480.0], 640, 480);
+        let r = region_of(&[603.0, 461.0, 640.0, 480.0], 640, 480, STEP_PX);
         assert_eq!((r.width, r.height), (40, 24));
         assert_eq!((r.x + r.width, r.y + r.height), (640, 480));
         assert_eq!((r.width % STEP_PX[0], r.height % STEP_PX[1]), (0, 0));
-        let r = region_of(&[0.0, 0.0, 639.0, 479.0], 640, 480);
+        let r = region_of(&[0.0, 0.0, 639.0, 479.0], 640, 480, STEP_PX);
         assert_eq!((r.x, r.y, r.width, r.height), (0, 0, 640, 480));
     }
 
     #[test]
     fn boxes_that_overlap_are_drawn_as_one() {
-        let m = merged(vec![
-            [0.0, 0.0, 50.0, 50.0],
-            [40.0, 40.0, 90.0, 90.0],
-            [400.0, 300.0, 500.0, 400.0],
-        ]);
+        let m = merged(
+            vec![
+                [0.0, 0.0, 50.0, 50.0],
+                [40.0, 40.0, 90.0, 90.0],
+                [400.0, 300.0, 500.0, 400.0],
+            ],
+            MERGE_PX,
+        );
         assert_eq!(m.len(), 2);
         assert!(m.contains(&[0.0, 0.0, 90.0, 90.0]));
     }

@@ -248,6 +248,8 @@ fn a_table_filling_the_view_is_the_clear_colour_and_looks_the_same() {
     let Some(mut cam) = camera(&scene) else {
         return;
     };
+    // Both drawn whole (parts are `a_frame_drawn_in_parts_is_the_frame_drawn_whole`).
+    cam.draw_frames_in_parts(false);
     let world = settled(&scene, &Board::default());
     let mut visuals = Vec::new();
     world.visuals_into(&mut visuals);
@@ -379,11 +381,59 @@ fn a_watching_frame_has_its_own_jitter_and_light() {
 }
 
 #[test]
+fn a_frame_drawn_in_parts_is_the_frame_drawn_whole() {
+    let scene = default_scene();
+    let (Some(mut parts), Some(mut whole)) = (camera(&scene), camera(&scene)) else {
+        return;
+    };
+    whole.draw_frames_in_parts(false);
+    // A board of a game under way, pieces off their squares' centres.
+    let board: Board = "r1bqk2r/pp3ppp/2n5/8/1b6/8/PP3PPP/R1BQK2R".parse().unwrap();
+    let mut world = settled(&scene, &board);
+    for (i, sq) in [
+        shakmaty::Square::C2,
+        shakmaty::Square::D7,
+        shakmaty::Square::E1,
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        if let Some(p) = world.piece_on(sq) {
+            world.nudge_piece(p, [3.0 * i as f64, -2.0]);
+        }
+    }
+    world.settle(1.0);
+    let (mut differing, mut worst, mut pixels) = (0usize, 0u8, 0usize);
+    for _ in 0..6 {
+        let (a, b) = (
+            parts.capture(&world).unwrap(),
+            whole.capture(&world).unwrap(),
+        );
+        pixels += (a.width() * a.height()) as usize;
+        for (p, q) in a.pixels().zip(b.pixels()) {
+            let d = (0..3).map(|c| p[c].abs_diff(q[c])).max().unwrap_or(0);
+            if d > 0 {
+                differing += 1;
+                worst = worst.max(d);
+            }
+        }
+    }
+    // The same frame up to the rounding of the parts' projections: an
+    // edge sample here and there lands on the other side of its edge.
+    assert!(
+        differing * 10_000 <= pixels,
+        "{differing} of {pixels} pixels differ (worst by {worst} levels)"
+    );
+}
+
+#[test]
 fn a_watching_frame_redraws_what_moved_and_only_that() {
     let scene = clean(default_scene());
     let (Some(mut watching), Some(mut full)) = (camera(&scene), camera(&scene)) else {
         return;
     };
+    // One draw of the whole frame, as the kept frame's first is.
+    full.draw_frames_in_parts(false);
     let mut world = settled(&scene, &Board::default());
     let (mut w, mut f) = (RgbImage::new(640, 480), RgbImage::new(640, 480));
     watching.watch_into(&world, &mut w).unwrap();
