@@ -126,9 +126,12 @@ pub fn run(cfg: &RunConfig) -> Result<ShardSummary, String> {
     let write_error: Mutex<Option<String>> = Mutex::new(None);
     let workers = cfg.jobs.max(1).min(todo.len().max(1));
     // One game per core: each worker's games stay on a processor of their
-    // own, where there are enough for every worker.
+    // own, where there are enough for every worker and this process may
+    // use all of them (a container's processor quota below its processor
+    // set leaves games where the kernel puts them).
     let cpus = allowed_cpus();
-    let pinned = workers > 1 && workers <= cpus.len();
+    let usable = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let pinned = workers > 1 && workers <= cpus.len() && usable >= cpus.len();
     let work = |cpu: Option<usize>| loop {
         let k = next.fetch_add(1, Ordering::SeqCst);
         let Some(g) = todo.get(k) else { return };
