@@ -70,6 +70,12 @@ pub struct Batch {
     pub cylinders: std::ops::Range<u32>,
 }
 
+/// A redraw of the kept frame on its way ([`Gpu::begin_redraw_kept`]).
+pub struct KeptRedraw {
+    done: std::sync::mpsc::Receiver<Result<(), wgpu::BufferAsyncError>>,
+    layout: Vec<(Region, u64)>,
+}
+
 /// A part of a whole frame drawn on its own ([`Gpu::draw_parts`]): its
 /// region, what can cover it, and the frame's uniforms with the
 /// projection that maps that region onto a target of the region's size.
@@ -579,8 +585,23 @@ impl Gpu {
         batches: Option<&[Batch]>,
         rgb: &mut [u8],
     ) -> Result<(), RenderError> {
+        match self.begin_redraw_kept(list, batches, rgb)? {
+            Some(redraw) => self.finish_redraw_kept(redraw, rgb),
+            None => Ok(()),
+        }
+    }
+
+    /// [`Gpu::redraw_kept`] up to the draw's submission: the device draws
+    /// while the caller goes on, until [`Gpu::finish_redraw_kept`] writes
+    /// what was drawn into `rgb`. `None`: nothing to draw.
+    pub fn begin_redraw_kept(
+        &mut self,
+        list: DrawList<'_>,
+        batches: Option<&[Batch]>,
+        rgb: &[u8],
+    ) -> Result<Option<KeptRedraw>, RenderError> {
         if batches.is_some_and(|b| b.is_empty()) {
-            return Ok(());
+            return Ok(None);
         }
         let fits = |b: &Batch| {
             let r = &b.region;
@@ -639,7 +660,17 @@ impl Gpu {
             }
         };
         let layout = copy_regions(&mut enc, &kept.texture, &kept.readback, copied);
-        self.submit_and_read(enc, &kept.readback, &layout, rgb)
+        let done = self.submit_for_reading(enc, &kept.readback, &layout);
+        Ok(Some(KeptRedraw { done, layout }))
+    }
+
+    /// Waits for a redraw of the kept frame and writes it into `rgb`.
+    pub fn finish_redraw_kept(
+        &mut self,
+        redraw: KeptRedraw,
+        rgb: &mut [u8],
+    ) -> Result<(), RenderError> {
+        self.read(redraw.done, &self.kept.readback, &redraw.layout, rgb)
     }
 
     /// Checks the list against the buffers and writes it to the device.
@@ -763,15 +794,38 @@ impl Gpu {
         layout: &[(Region, u64)],
         rgb: &mut [u8],
     ) -> Result<(), RenderError> {
+        let rx = self.submit_for_reading(enc, readback, layout);
+        self.read(rx, readback, layout, rgb)
+    }
+
+    /// Submits `enc` and asks for the regions `layout` says it copies to
+    /// `readback`; the device works on while the caller does.
+    fn submit_for_reading(
+        &self,
+        enc: wgpu::CommandEncoder,
+        readback: &wgpu::Buffer,
+        layout: &[(Region, u64)],
+    ) -> std::sync::mpsc::Receiver<Result<(), wgpu::BufferAsyncError>> {
         self.queue.submit([enc.finish()]);
-        let end = layout
-            .last()
-            .map_or(0, |(r, at)| at + readback_bytes(r.width, r.height));
-        let slice = readback.slice(..end);
         let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
+        readback
+            .slice(..readback_end(layout))
+            .map_async(wgpu::MapMode::Read, move |r| {
+                let _ = tx.send(r);
+            });
+        rx
+    }
+
+    /// Waits for what [`Gpu::submit_for_reading`] asked for and writes its
+    /// regions into `rgb`.
+    fn read(
+        &self,
+        rx: std::sync::mpsc::Receiver<Result<(), wgpu::BufferAsyncError>>,
+        readback: &wgpu::Buffer,
+        layout: &[(Region, u64)],
+        rgb: &mut [u8],
+    ) -> Result<(), RenderError> {
+        let slice = readback.slice(..readback_end(layout));
         self.device
             .poll(wgpu::PollType::wait_indefinitely())
             .map_err(|e| RenderError::Device(e.to_string()))?;
@@ -799,6 +853,13 @@ impl Gpu {
         readback.unmap();
         Ok(())
     }
+}
+
+/// Where the last region of `layout` ends in its readback buffer.
+fn readback_end(layout: &[(Region, u64)]) -> u64 {
+    layout
+        .last()
+        .map_or(0, |(r, at)| at + readback_bytes(r.width, r.height))
 }
 
 /// Bytes a row of `width` pixels takes in a readback buffer.

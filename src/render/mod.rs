@@ -238,33 +238,51 @@ impl Camera {
         // What moved is redrawn without anti-aliasing (its edges in motion,
         // as a camera's exposure would blur them anyway).
         let regions = kept.stale_regions(&nominal, visuals);
-        let redrawn = match regions.as_deref() {
-            // Nothing moved: the kept frame shows it already.
-            Some([]) => Ok(()),
-            regions => self.draw(
-                visuals,
-                &nominal,
-                Light::NOMINAL,
-                Target::Kept(regions),
-                &mut kept.rgb,
-            ),
-        };
-        // On an error the kept frame is dropped: the next one starts afresh.
-        redrawn?;
-        kept.visuals.clear();
-        kept.visuals.extend_from_slice(visuals);
         if out.dimensions() != (w, h) {
             *out = RgbImage::new(w, h);
         }
         let jittered = CameraModel::new(&self.spec, d.jitter_mm, d.jitter_rad);
-        reuse::develop(
-            &kept.rgb,
-            w as usize,
-            h as usize,
-            &reuse::source_from_frame(&nominal, &jittered),
-            Light::of(&d).gains(),
-            out.as_mut(),
-        );
+        let source = reuse::source_from_frame(&nominal, &jittered);
+        let gains = Light::of(&d).gains();
+        let (wu, hu) = (w as usize, h as usize);
+        // On an error the kept frame is dropped: the next one starts afresh.
+        match regions.as_deref() {
+            // Nothing moved: the kept frame shows it already.
+            Some([]) => {}
+            Some(regions) => {
+                let redraw = self.begin_draw(
+                    visuals,
+                    &nominal,
+                    Light::NOMINAL,
+                    Target::Kept(Some(regions)),
+                    &mut kept.rgb,
+                )?;
+                // The rows that read nothing being redrawn are developed
+                // while the device draws; the rest once it has.
+                let stale = reuse::rows_reading(&source, wu, hu, regions);
+                reuse::develop_rows(&kept.rgb, wu, hu, &source, gains, out.as_mut(), &|y| {
+                    !stale[y]
+                });
+                if let Some(redraw) = redraw {
+                    self.gpu.finish_redraw_kept(redraw, &mut kept.rgb)?;
+                }
+                reuse::develop_rows(&kept.rgb, wu, hu, &source, gains, out.as_mut(), &|y| {
+                    stale[y]
+                });
+            }
+            None => self.draw(
+                visuals,
+                &nominal,
+                Light::NOMINAL,
+                Target::Kept(None),
+                &mut kept.rgb,
+            )?,
+        }
+        if !matches!(regions.as_deref(), Some([_, ..])) {
+            reuse::develop(&kept.rgb, wu, hu, &source, gains, out.as_mut());
+        }
+        kept.visuals.clear();
+        kept.visuals.extend_from_slice(visuals);
         self.kept = Some(kept);
         self.post.apply(out.as_mut(), d.noise_seed);
         Ok(())
@@ -298,6 +316,24 @@ impl Camera {
         target: Target<'_>,
         rgb: &mut [u8],
     ) -> Result<(), RenderError> {
+        match self.begin_draw(visuals, model, light, target, rgb)? {
+            Some(redraw) => self.gpu.finish_redraw_kept(redraw, rgb),
+            None => Ok(()),
+        }
+    }
+
+    /// [`Camera::draw`], except that regions of the kept frame are only
+    /// submitted: the device draws them while the caller goes on, until
+    /// [`gpu::Gpu::finish_redraw_kept`] writes them into `rgb`. Every other
+    /// draw is done and written on return (`None`).
+    fn begin_draw(
+        &mut self,
+        visuals: &[Visual],
+        model: &CameraModel,
+        light: Light,
+        target: Target<'_>,
+        rgb: &mut [u8],
+    ) -> Result<Option<gpu::KeptRedraw>, RenderError> {
         self.cubes.clear();
         self.cylinders.clear();
         let l = &self.lights;
@@ -407,11 +443,13 @@ impl Camera {
                         },
                     })
                     .collect();
-                self.gpu.draw_parts(list, &parts, rgb)
+                self.gpu.draw_parts(list, &parts, rgb).map(|_| None)
             }
-            (Target::Frame, None) => self.gpu.draw(list, rgb),
-            (Target::Kept(None), _) => self.gpu.redraw_kept(list, None, rgb),
-            (Target::Kept(Some(_)), _) => self.gpu.redraw_kept(list, Some(&self.batches), rgb),
+            (Target::Frame, None) => self.gpu.draw(list, rgb).map(|_| None),
+            (Target::Kept(None), _) => self.gpu.redraw_kept(list, None, rgb).map(|_| None),
+            (Target::Kept(Some(_)), _) => {
+                self.gpu.begin_redraw_kept(list, Some(&self.batches), rgb)
+            }
         }
     }
 

@@ -318,6 +318,57 @@ pub fn develop(
     gains: [f64; 3],
     out: &mut [u8],
 ) {
+    develop_rows(kept, width, height, source_from_frame, gains, out, &|_| {
+        true
+    });
+}
+
+/// The rows of this frame that [`develop`] fills from a pixel of one of
+/// `regions` of the kept frame (`true`), and those it fills from
+/// elsewhere: those can be developed while the regions are redrawn.
+pub fn rows_reading(
+    source_from_frame: &Matrix3<f64>,
+    width: usize,
+    height: usize,
+    regions: &[Region],
+) -> Vec<bool> {
+    (0..height)
+        .map(|y| {
+            // A row's sources lie on a line (a homography keeps lines), so
+            // its ends bound them; the filter reads one row below, and the
+            // rounding half a row either way; sources beyond the frame read
+            // its edge.
+            let source_y = |x: f64| {
+                let p = source_from_frame * Vector3::new(x, y as f64 + 0.5, 1.0);
+                p.y / p.z
+            };
+            let (a, b) = (source_y(0.0), source_y(width as f64));
+            if !(a.is_finite() && b.is_finite()) {
+                return true;
+            }
+            let last = height.saturating_sub(1) as f64;
+            let (lo, hi) = (
+                (a.min(b).floor() - 2.0).clamp(0.0, last),
+                (a.max(b).ceil() + 2.0).clamp(0.0, last),
+            );
+            regions
+                .iter()
+                .any(|r| lo < (r.y + r.height) as f64 && hi >= r.y as f64)
+        })
+        .collect()
+}
+
+/// [`develop`] of the rows `pick` picks; the others of `out` are left
+/// as they were.
+pub fn develop_rows(
+    kept: &[u8],
+    width: usize,
+    height: usize,
+    source_from_frame: &Matrix3<f64>,
+    gains: [f64; 3],
+    out: &mut [u8],
+    pick: &(dyn Fn(usize) -> bool + Sync),
+) {
     let row = width * 3;
     // Each byte's scale, repeating every pixel, for a whole segment.
     let scale = gains.map(level_scale);
@@ -337,6 +388,9 @@ pub fn develop(
     };
     let rows = |first: usize, out: &mut [u8]| {
         for (k, out_row) in out.chunks_exact_mut(row).enumerate() {
+            if !pick(first + k) {
+                continue;
+            }
             develop_row(
                 kept,
                 width,
@@ -552,6 +606,64 @@ mod tests {
         assert_eq!((r.width % STEP_PX[0], r.height % STEP_PX[1]), (0, 0));
         let r = region_of(&[0.0, 0.0, 639.0, 479.0], 640, 480, STEP_PX);
         assert_eq!((r.x, r.y, r.width, r.height), (0, 0, 640, 480));
+    }
+
+    #[test]
+    fn rows_that_read_no_redrawn_region_develop_the_same_before_it() {
+        let (w, h) = (96usize, 64usize);
+        let old: Vec<u8> = (0..w * h * 3).map(|i| (i * 37 % 251) as u8).collect();
+        let regions = [
+            Region {
+                x: 8,
+                y: 56,
+                width: 40,
+                height: 8,
+            },
+            Region {
+                x: 40,
+                y: 0,
+                width: 16,
+                height: 8,
+            },
+            Region {
+                x: 16,
+                y: 24,
+                width: 24,
+                height: 16,
+            },
+        ];
+        let mut new = old.clone();
+        for r in &regions {
+            let (x0, y0) = (r.x as usize, r.y as usize);
+            for y in y0..y0 + r.height as usize {
+                for x in x0..x0 + r.width as usize {
+                    for c in 0..3 {
+                        new[(y * w + x) * 3 + c] ^= 0xa5;
+                    }
+                }
+            }
+        }
+        // Shifts past the frame's edges both ways, and a slight turn.
+        for (dy, turn) in [(2.6, 0.0), (-2.6, 0.0), (0.4, 0.02), (-0.3, -0.03)] {
+            #[rustfmt::skip]
+            let source = Matrix3::new(
+                1.0, -turn, 0.7,
+                turn, 1.0, dy,
+                0.0, 0.0, 1.0,
+            );
+            let stale = rows_reading(&source, w, h, &regions);
+            assert!(stale.iter().any(|s| !s) && stale.iter().any(|s| *s));
+            let mut split = vec![0u8; w * h * 3];
+            develop_rows(&old, w, h, &source, [1.1, 0.9, 1.0], &mut split, &|y| {
+                !stale[y]
+            });
+            develop_rows(&new, w, h, &source, [1.1, 0.9, 1.0], &mut split, &|y| {
+                stale[y]
+            });
+            let mut whole = vec![0u8; w * h * 3];
+            develop(&new, w, h, &source, [1.1, 0.9, 1.0], &mut whole);
+            assert!(split == whole, "shift {dy}, turn {turn}");
+        }
     }
 
     #[test]
