@@ -378,14 +378,7 @@ pub fn develop_rows(
     }
     // The source of a pixel, in 1/16 px (weights of 1/16: every sum of
     // the filter fits 16 bits; the shift is exact to 1/32 px).
-    let at = |x: f64, y: f64| {
-        let p = source_from_frame * Vector3::new(x + 0.5, y + 0.5, 1.0);
-        // Rounded by truncating from above zero (f64::round is a library
-        // call here): sources lie within ±2^16 px.
-        const OFFSET: f64 = (1u64 << 20) as f64;
-        let sixteenths = |v: f64| ((v - 0.5) * 16.0 + OFFSET + 0.5) as i64 - (1 << 20);
-        (sixteenths(p.x / p.z), sixteenths(p.y / p.z))
-    };
+    let at = |x: f64, y: f64| source_sixteenths(source_from_frame, x, y);
     let rows = |first: usize, out: &mut [u8]| {
         for (k, out_row) in out.chunks_exact_mut(row).enumerate() {
             if !pick(first + k) {
@@ -422,6 +415,17 @@ fn second_core() -> bool {
     *CORES.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get())) > 1
 }
 
+/// The kept frame's position of pixel (x, y)'s centre, in 1/16 px from
+/// the kept frame's pixel centres.
+fn source_sixteenths(source_from_frame: &Matrix3<f64>, x: f64, y: f64) -> (i64, i64) {
+    let p = source_from_frame * Vector3::new(x + 0.5, y + 0.5, 1.0);
+    // Rounded by truncating from above zero (f64::round is a library
+    // call here): sources lie within ±2^16 px.
+    const OFFSET: f64 = (1u64 << 20) as f64;
+    let sixteenths = |v: f64| ((v - 0.5) * 16.0 + OFFSET + 0.5) as i64 - (1 << 20);
+    (sixteenths(p.x / p.z), sixteenths(p.y / p.z))
+}
+
 /// One row `y` of [`develop`].
 #[allow(clippy::too_many_arguments)]
 fn develop_row(
@@ -455,10 +459,29 @@ fn develop_row(
                 filter(top, bottom, [fx, fy], scales, out_seg);
             } else {
                 // At the frame's edges: each tap clamped into the frame.
+                // The pixels whose taps all lie within a row still take
+                // the fixed filter, between the clamped rows.
                 let clamp_x = |v: i64| v.clamp(0, width as i64 - 1) as usize;
                 let clamp_y = |v: i64| v.clamp(0, height as i64 - 1) as usize;
                 let (y0, y1) = (clamp_y(iy), clamp_y(iy + 1));
-                for (k, o) in out_seg.chunks_exact_mut(3).enumerate() {
+                let k0 = (-ix).clamp(0, n as i64) as usize;
+                let k1 = (width as i64 - 1 - ix).clamp(k0 as i64, n as i64) as usize;
+                if k1 > k0 {
+                    let from = |r: usize| r * row + (ix + k0 as i64) as usize * 3;
+                    let len = (k1 - k0 + 1) * 3;
+                    filter(
+                        &kept[from(y0)..from(y0) + len],
+                        &kept[from(y1)..from(y1) + len],
+                        [fx, fy],
+                        &scales[k0 * 3..],
+                        &mut out_seg[k0 * 3..k1 * 3],
+                    );
+                }
+                for (k, o) in out_seg
+                    .chunks_exact_mut(3)
+                    .enumerate()
+                    .filter(|(k, _)| *k < k0 || *k >= k1)
+                {
                     let (x0, x1) = (clamp_x(ix + k as i64), clamp_x(ix + k as i64 + 1));
                     for (c, o) in o.iter_mut().enumerate() {
                         let p = |x: usize, y: usize| kept[y * row + x * 3 + c] as u16;
@@ -663,6 +686,55 @@ mod tests {
             let mut whole = vec![0u8; w * h * 3];
             develop(&new, w, h, &source, [1.1, 0.9, 1.0], &mut whole);
             assert!(split == whole, "shift {dy}, turn {turn}");
+        }
+    }
+
+    #[test]
+    fn develop_is_the_clamped_filter_of_every_pixel() {
+        let (w, h) = (100usize, 40usize);
+        let kept: Vec<u8> = (0..w * h * 3).map(|i| (i * 53 % 249) as u8).collect();
+        let gains = [1.2, 0.8, 1.0];
+        let scale = gains.map(level_scale);
+        // Shifts that put segments partly or wholly past each edge.
+        for (dx, dy) in [
+            (0.3, 0.2),
+            (-1.7, 0.9),
+            (2.45, -1.3),
+            (-40.0, 3.1),
+            (37.5, -2.2),
+        ] {
+            #[rustfmt::skip]
+            let source = Matrix3::new(
+                1.0, 0.001, dx,
+                -0.001, 1.0, dy,
+                0.0, 0.0, 1.0,
+            );
+            let mut out = vec![0u8; w * h * 3];
+            develop(&kept, w, h, &source, gains, &mut out);
+            for y in 0..h {
+                for x in 0..w {
+                    // The segment's one shift, then each tap clamped.
+                    let s0 = x / SEGMENT * SEGMENT;
+                    let n = SEGMENT.min(w - s0);
+                    let (sx, sy) = source_sixteenths(&source, (s0 + n / 2) as f64, y as f64);
+                    let (fx, fy) = ((sx & 15) as u16, (sy & 15) as u16);
+                    let ix = (sx >> 4) - (n / 2) as i64 + (x - s0) as i64;
+                    let cx = |v: i64| v.clamp(0, w as i64 - 1) as usize;
+                    let cy = |v: i64| v.clamp(0, h as i64 - 1) as usize;
+                    for c in 0..3 {
+                        let p = |px: usize, py: usize| kept[(py * w + px) * 3 + c] as u16;
+                        let (y0, y1) = (cy(sy >> 4), cy((sy >> 4) + 1));
+                        let t = p(cx(ix), y0) * (16 - fx) + p(cx(ix + 1), y0) * fx;
+                        let b = p(cx(ix), y1) * (16 - fx) + p(cx(ix + 1), y1) * fx;
+                        let want = scaled(t * (16 - fy) + b * fy, scale[c]);
+                        assert_eq!(
+                            out[(y * w + x) * 3 + c],
+                            want,
+                            "({x}, {y}) shift {dx}, {dy}"
+                        );
+                    }
+                }
+            }
         }
     }
 
