@@ -414,9 +414,7 @@ impl Gpu {
             None => (&self.full.resolve_view, None),
         };
         self.scene_pass(&mut enc, &list, view, resolve, &self.full.depth_view, None);
-        let whole = [Region::whole(self.width, self.height)];
-        let layout = copy_regions(&mut enc, &self.full.resolve, &self.full.readback, &whole);
-        self.submit_and_read(enc, &self.full.readback, &layout, rgb)
+        self.read_whole_frame(enc, rgb)
     }
 
     /// Draws a whole frame in parts and writes it into `rgb` (width ×
@@ -439,26 +437,8 @@ impl Gpu {
                 parts.len()
             )));
         }
-        let fits = |p: &Part| {
-            let (r, b) = (&p.batch.region, &p.batch);
-            r.width > 0
-                && r.height > 0
-                && r.x.checked_add(r.width).is_some_and(|x| x <= self.width)
-                && r.y.checked_add(r.height).is_some_and(|y| y <= self.height)
-                && b.cubes.start <= b.cubes.end
-                && b.cubes.end as usize <= list.cubes.len()
-                && b.cylinders.start <= b.cylinders.end
-                && b.cylinders.end as usize <= list.cylinders.len()
-        };
-        if let Some(bad) = parts.iter().find(|p| !fits(p)) {
-            return Err(RenderError::Device(format!(
-                "part {:?} does not fit a {}×{} frame and its {} boxes and {} cylinders",
-                bad.batch,
-                self.width,
-                self.height,
-                list.cubes.len(),
-                list.cylinders.len()
-            )));
+        for p in parts {
+            self.check_batch(&p.batch, &list)?;
         }
         self.upload(&list, rgb)?;
         for (k, p) in parts.iter().enumerate() {
@@ -567,9 +547,7 @@ impl Gpu {
                 },
             );
         }
-        let whole = [Region::whole(self.width, self.height)];
-        let layout = copy_regions(&mut enc, &self.full.resolve, &self.full.readback, &whole);
-        self.submit_and_read(enc, &self.full.readback, &layout, rgb)
+        self.read_whole_frame(enc, rgb)
     }
 
     /// Redraws the kept frame of watching frames, which stays on the device
@@ -603,25 +581,8 @@ impl Gpu {
         if batches.is_some_and(|b| b.is_empty()) {
             return Ok(None);
         }
-        let fits = |b: &Batch| {
-            let r = &b.region;
-            r.width > 0
-                && r.height > 0
-                && r.x.checked_add(r.width).is_some_and(|x| x <= self.width)
-                && r.y.checked_add(r.height).is_some_and(|y| y <= self.height)
-                && b.cubes.start <= b.cubes.end
-                && b.cubes.end as usize <= list.cubes.len()
-                && b.cylinders.start <= b.cylinders.end
-                && b.cylinders.end as usize <= list.cylinders.len()
-        };
-        if let Some(bad) = batches.and_then(|bs| bs.iter().find(|b| !fits(b))) {
-            return Err(RenderError::Device(format!(
-                "region {bad:?} does not fit a {}×{} frame and its {} boxes and {} cylinders",
-                self.width,
-                self.height,
-                list.cubes.len(),
-                list.cylinders.len()
-            )));
+        for b in batches.unwrap_or_default() {
+            self.check_batch(b, &list)?;
         }
         self.upload(&list, rgb)?;
         let whole = [Region::whole(self.width, self.height)];
@@ -671,6 +632,42 @@ impl Gpu {
         rgb: &mut [u8],
     ) -> Result<(), RenderError> {
         self.read(redraw.done, &self.kept.readback, &redraw.layout, rgb)
+    }
+
+    /// Checks that a batch's region lies in the frame and its runs in the
+    /// list's instances.
+    fn check_batch(&self, b: &Batch, list: &DrawList<'_>) -> Result<(), RenderError> {
+        let r = &b.region;
+        let fits = r.width > 0
+            && r.height > 0
+            && r.x.checked_add(r.width).is_some_and(|x| x <= self.width)
+            && r.y.checked_add(r.height).is_some_and(|y| y <= self.height)
+            && b.cubes.start <= b.cubes.end
+            && b.cubes.end as usize <= list.cubes.len()
+            && b.cylinders.start <= b.cylinders.end
+            && b.cylinders.end as usize <= list.cylinders.len();
+        if fits {
+            return Ok(());
+        }
+        Err(RenderError::Device(format!(
+            "region {b:?} does not fit a {}×{} frame and its {} boxes and {} cylinders",
+            self.width,
+            self.height,
+            list.cubes.len(),
+            list.cylinders.len()
+        )))
+    }
+
+    /// Copies the whole frame's target into its readback buffer, submits
+    /// `enc` and writes the frame into `rgb`.
+    fn read_whole_frame(
+        &self,
+        mut enc: wgpu::CommandEncoder,
+        rgb: &mut [u8],
+    ) -> Result<(), RenderError> {
+        let whole = [Region::whole(self.width, self.height)];
+        let layout = copy_regions(&mut enc, &self.full.resolve, &self.full.readback, &whole);
+        self.submit_and_read(enc, &self.full.readback, &layout, rgb)
     }
 
     /// Checks the list against the buffers and writes it to the device.
