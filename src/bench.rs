@@ -85,7 +85,8 @@ pub struct BenchReport {
     pub game_in_process_cpu_s: Option<f64>,
     /// Processor time of the same game played as a campaign plays it: its
     /// own `play` process kept on one core, the renderer on the game's
-    /// thread (`campaign::run::run_game_process`), s.
+    /// thread (`campaign::run::run_game_process`); the median of 3 such
+    /// games, s.
     pub game_cpu_s: Option<f64>,
     /// Whether that process played the in-process game's moves.
     pub campaign_game_same_moves: bool,
@@ -140,7 +141,7 @@ pub fn run(scene: &Scene, scene_path: &std::path::Path) -> Result<BenchReport, S
         .unwrap_or_default();
     let campaign_game = g
         .as_ref()
-        .and_then(|_| take(f, "campaign game", campaign_game(scene_path, &moves)));
+        .and_then(|_| take(f, "campaign game", campaign_games(scene_path, &moves)));
     let sitl = g
         .as_ref()
         .and_then(|_| take(f, "sitl", sitl_game(scene_path, &moves)));
@@ -776,6 +777,27 @@ fn default_game(scene: &Scene) -> Result<crate::game::Report, String> {
         ));
     }
     Ok(r)
+}
+
+/// Games played one after another for the one-core figure: its median
+/// stands against a machine whose speed varies from minute to minute.
+const CAMPAIGN_GAMES: usize = 3;
+
+/// [`campaign_game`] [`CAMPAIGN_GAMES`] times: (the median processor
+/// seconds, whether every one played `in_process`).
+fn campaign_games(
+    scene_path: &std::path::Path,
+    in_process: &[String],
+) -> Result<(f64, bool), String> {
+    let mut cpu = Vec::with_capacity(CAMPAIGN_GAMES);
+    let mut same = true;
+    for _ in 0..CAMPAIGN_GAMES {
+        let (c, s) = campaign_game(scene_path, in_process)?;
+        cpu.push(c);
+        same &= s;
+    }
+    cpu.sort_by(f64::total_cmp);
+    Ok((cpu[cpu.len() / 2], same))
 }
 
 /// The default game as a campaign plays it: `play` in its own process on
