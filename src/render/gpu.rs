@@ -530,21 +530,8 @@ impl Gpu {
             let r = &p.batch.region;
             enc.copy_texture_to_texture(
                 t.resolve.as_image_copy(),
-                wgpu::TexelCopyTextureInfo {
-                    texture: &self.full.resolve,
-                    mip_level: 0,
-                    origin: wgpu::Origin3d {
-                        x: r.x,
-                        y: r.y,
-                        z: 0,
-                    },
-                    aspect: wgpu::TextureAspect::All,
-                },
-                wgpu::Extent3d {
-                    width: r.width,
-                    height: r.height,
-                    depth_or_array_layers: 1,
-                },
+                r.of(&self.full.resolve),
+                r.extent(),
             );
         }
         self.read_whole_frame(enc, rgb)
@@ -881,16 +868,7 @@ fn copy_regions(
     let mut layout = Vec::with_capacity(regions.len());
     for r in regions {
         enc.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo {
-                texture,
-                mip_level: 0,
-                origin: wgpu::Origin3d {
-                    x: r.x,
-                    y: r.y,
-                    z: 0,
-                },
-                aspect: wgpu::TextureAspect::All,
-            },
+            r.of(texture),
             wgpu::TexelCopyBufferInfo {
                 buffer,
                 layout: wgpu::TexelCopyBufferLayout {
@@ -899,11 +877,7 @@ fn copy_regions(
                     rows_per_image: Some(r.height),
                 },
             },
-            wgpu::Extent3d {
-                width: r.width,
-                height: r.height,
-                depth_or_array_layers: 1,
-            },
+            r.extent(),
         );
         layout.push((*r, at));
         at += readback_bytes(r.width, r.height);
@@ -919,6 +893,29 @@ impl Region {
             y: 0,
             width,
             height,
+        }
+    }
+
+    /// The region of `texture`, as a copy's source or destination.
+    fn of(self, texture: &wgpu::Texture) -> wgpu::TexelCopyTextureInfo<'_> {
+        wgpu::TexelCopyTextureInfo {
+            texture,
+            mip_level: 0,
+            origin: wgpu::Origin3d {
+                x: self.x,
+                y: self.y,
+                z: 0,
+            },
+            aspect: wgpu::TextureAspect::All,
+        }
+    }
+
+    /// The region's size, as a copy's extent.
+    fn extent(self) -> wgpu::Extent3d {
+        wgpu::Extent3d {
+            width: self.width,
+            height: self.height,
+            depth_or_array_layers: 1,
         }
     }
 }

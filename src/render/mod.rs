@@ -80,6 +80,8 @@ pub struct Camera {
     cylinders: Vec<Instance>,
     /// The regions of a kept frame being redrawn, each with its instances.
     batches: Vec<gpu::Batch>,
+    /// Each visual's outline in the frame being drawn (parts and regions).
+    outlines: Vec<reuse::Outline>,
     /// Whole frames drawn in parts ([`Camera::draw_frames_in_parts`]).
     frames_in_parts: bool,
     post: post::PostProcess,
@@ -117,6 +119,7 @@ impl Camera {
             cubes: Vec::with_capacity(gpu::MAX_INSTANCES),
             cylinders: Vec::with_capacity(gpu::MAX_INSTANCES),
             batches: Vec::new(),
+            outlines: Vec::new(),
             frames_in_parts: true,
             post: post::PostProcess::new(w, h, &scene.randomization),
             kept: None,
@@ -248,7 +251,7 @@ impl Camera {
         // On an error the kept frame is dropped: the next one starts afresh.
         match regions.as_deref() {
             // Nothing moved: the kept frame shows it already.
-            Some([]) => {}
+            Some([]) => reuse::develop(&kept.rgb, wu, hu, &source, gains, out.as_mut()),
             Some(regions) => {
                 let redraw = self.begin_draw(
                     visuals,
@@ -270,16 +273,16 @@ impl Camera {
                     stale[y]
                 });
             }
-            None => self.draw(
-                visuals,
-                &nominal,
-                Light::NOMINAL,
-                Target::Kept(None),
-                &mut kept.rgb,
-            )?,
-        }
-        if !matches!(regions.as_deref(), Some([_, ..])) {
-            reuse::develop(&kept.rgb, wu, hu, &source, gains, out.as_mut());
+            None => {
+                self.draw(
+                    visuals,
+                    &nominal,
+                    Light::NOMINAL,
+                    Target::Kept(None),
+                    &mut kept.rgb,
+                )?;
+                reuse::develop(&kept.rgb, wu, hu, &source, gains, out.as_mut());
+            }
         }
         kept.visuals.clear();
         kept.visuals.extend_from_slice(visuals);
@@ -382,9 +385,14 @@ impl Camera {
         };
         // A whole frame is drawn in parts where only some of it shows more
         // than the background.
+        let split = matches!(target, Target::Kept(Some(_)))
+            || (matches!(target, Target::Frame) && self.frames_in_parts);
+        if split {
+            reuse::outlines_into(model, visuals, &mut self.outlines);
+        }
         let parts = match target {
             Target::Frame if self.frames_in_parts => {
-                reuse::content_regions(model, visuals, gpu::MAX_PARTS)
+                reuse::content_regions(model, &self.outlines, gpu::MAX_PARTS)
             }
             _ => None,
         };
@@ -394,7 +402,6 @@ impl Camera {
         // only what can cover it: its own run of instances, one after
         // another's in the buffers.
         self.batches.clear();
-        let project = model.projector();
         let regions = match (target, parts.as_deref()) {
             (Target::Kept(Some(regions)), _) | (Target::Frame, Some(regions)) => Some(regions),
             _ => None,
@@ -403,8 +410,8 @@ impl Camera {
             Some(regions) => {
                 for r in regions {
                     let (cubes, cylinders) = (self.cubes.len(), self.cylinders.len());
-                    for v in visuals.iter().rev() {
-                        if reuse::covers_any(&project, model, v, std::slice::from_ref(r)) {
+                    for (v, o) in visuals.iter().zip(&self.outlines).rev() {
+                        if reuse::covers(o, r) {
                             push_instance(v, &mut self.cubes, &mut self.cylinders);
                         }
                     }

@@ -83,8 +83,8 @@ impl KeptFrame {
         }
         let boxes = merged(boxes, MERGE_PX);
         let frame = self.width as f64 * self.height as f64;
-        let area: f64 = boxes.iter().map(|b| (b[2] - b[0]) * (b[3] - b[1])).sum();
-        if area > MOST_OF_THE_FRAME * frame {
+        let covered: f64 = boxes.iter().map(area).sum();
+        if covered > MOST_OF_THE_FRAME * frame {
             return None;
         }
         Some(
@@ -149,19 +149,33 @@ fn outline(
     Some((b[0] < b[2] && b[1] < b[3]).then_some(b))
 }
 
-/// The regions of a whole frame that `visuals` can cover, at most `max`,
-/// to draw it in parts (everywhere else shows the background); `None`
-/// where one whole draw is cheaper (the parts would cover most of the
-/// frame) or a visual lies partly behind the camera.
-pub fn content_regions(model: &CameraModel, visuals: &[Visual], max: usize) -> Option<Vec<Region>> {
+/// The pixel box a visual can cover ([`outline`]): `None` when it lies
+/// partly behind the camera (it may cover anything), `Some(None)` when
+/// it is off the frame.
+pub type Outline = Option<Option<[f64; 4]>>;
+
+/// Each visual's [`Outline`] seen by `model`, into `out` (in order).
+pub fn outlines_into(model: &CameraModel, visuals: &[Visual], out: &mut Vec<Outline>) {
     let project = model.projector();
-    let mut boxes = Vec::with_capacity(visuals.len());
-    for v in visuals {
-        if let Some(b) = outline(&project, model, v)? {
+    out.clear();
+    out.extend(visuals.iter().map(|v| outline(&project, model, v)));
+}
+
+/// The regions of a whole frame that visuals of these `outlines` can
+/// cover, at most `max`, to draw it in parts (everywhere else shows the
+/// background); `None` where one whole draw is cheaper (the parts would
+/// cover most of the frame) or a visual lies partly behind the camera.
+pub fn content_regions(
+    model: &CameraModel,
+    outlines: &[Outline],
+    max: usize,
+) -> Option<Vec<Region>> {
+    let mut boxes = Vec::with_capacity(outlines.len());
+    for o in outlines {
+        if let Some(b) = (*o)? {
             boxes.push(b);
         }
     }
-    let area = |b: &[f64; 4]| (b[2] - b[0]) * (b[3] - b[1]);
     let mut boxes = merged(boxes, PART_MERGE_PX);
     while boxes.len() > max.max(1) {
         // The two that cost least drawn as one.
@@ -169,13 +183,7 @@ pub fn content_regions(model: &CameraModel, visuals: &[Visual], max: usize) -> O
         for i in 0..boxes.len() {
             for j in i + 1..boxes.len() {
                 let (a, b) = (&boxes[i], &boxes[j]);
-                let u = [
-                    a[0].min(b[0]),
-                    a[1].min(b[1]),
-                    a[2].max(b[2]),
-                    a[3].max(b[3]),
-                ];
-                let extra = area(&u) - area(a) - area(b);
+                let extra = area(&union(a, b)) - area(a) - area(b);
                 if extra < best.0 {
                     best = (extra, i, j);
                 }
@@ -183,13 +191,7 @@ pub fn content_regions(model: &CameraModel, visuals: &[Visual], max: usize) -> O
         }
         let (_, i, j) = best;
         let b = boxes.swap_remove(j);
-        let a = &mut boxes[i];
-        *a = [
-            a[0].min(b[0]),
-            a[1].min(b[1]),
-            a[2].max(b[2]),
-            a[3].max(b[3]),
-        ];
+        boxes[i] = union(&boxes[i], &b);
         boxes = merged(boxes, PART_MERGE_PX);
     }
     let regions: Vec<Region> = boxes
@@ -204,39 +206,38 @@ pub fn content_regions(model: &CameraModel, visuals: &[Visual], max: usize) -> O
     (covered <= PARTS_AT_MOST * frame).then_some(regions)
 }
 
-/// Whether a visual can cover any pixel of one of `regions` (one partly
-/// behind the camera is taken to); `project` is `model`'s
-/// [`CameraModel::projector`].
-pub fn covers_any(
-    project: &impl Fn([f64; 3]) -> Option<[f64; 2]>,
-    model: &CameraModel,
-    v: &Visual,
-    regions: &[Region],
-) -> bool {
-    match outline(project, model, v) {
+/// Whether a visual of this outline can cover a pixel of `region`.
+pub fn covers(outline: &Outline, region: &Region) -> bool {
+    match outline {
         None => true,
         Some(None) => false,
-        Some(Some(b)) => regions.iter().any(|r| {
-            b[0] < (r.x + r.width) as f64
-                && b[2] > r.x as f64
-                && b[1] < (r.y + r.height) as f64
-                && b[3] > r.y as f64
-        }),
+        Some(Some(b)) => {
+            b[0] < (region.x + region.width) as f64
+                && b[2] > region.x as f64
+                && b[1] < (region.y + region.height) as f64
+                && b[3] > region.y as f64
+        }
     }
+}
+
+/// A pixel box's area.
+fn area(b: &[f64; 4]) -> f64 {
+    (b[2] - b[0]) * (b[3] - b[1])
+}
+
+/// The smallest box holding both.
+fn union(a: &[f64; 4], b: &[f64; 4]) -> [f64; 4] {
+    [
+        a[0].min(b[0]),
+        a[1].min(b[1]),
+        a[2].max(b[2]),
+        a[3].max(b[3]),
+    ]
 }
 
 /// Boxes merged until none overlaps another, or would cost less drawn as
 /// one (a union at most `merge_px` larger than the two).
 fn merged(mut boxes: Vec<[f64; 4]>, merge_px: f64) -> Vec<[f64; 4]> {
-    let area = |b: &[f64; 4]| (b[2] - b[0]) * (b[3] - b[1]);
-    let union = |a: &[f64; 4], b: &[f64; 4]| {
-        [
-            a[0].min(b[0]),
-            a[1].min(b[1]),
-            a[2].max(b[2]),
-            a[3].max(b[3]),
-        ]
-    };
     'again: loop {
         for i in 0..boxes.len() {
             for j in i + 1..boxes.len() {
