@@ -38,6 +38,7 @@ pub mod camera;
 mod gpu;
 pub mod mesh;
 mod post;
+mod raster;
 mod reuse;
 
 use image::RgbImage;
@@ -87,6 +88,9 @@ pub struct Camera {
     post: post::PostProcess,
     /// The last watching frame at the nominal pose and light (`watch_into`).
     kept: Option<reuse::KeptFrame>,
+    /// Redraws the kept frame's regions on the processor
+    /// ([`Camera::redraw_regions_on_processor`]).
+    raster: Option<raster::Raster>,
 }
 
 /// The per-frame random draws.
@@ -108,6 +112,7 @@ impl Camera {
     pub fn new(scene: &Scene, seed: u64) -> Result<Camera, RenderError> {
         let [w, h] = scene.camera.resolution;
         let gpu = Gpu::new(w, h, scene.camera.msaa_samples)?;
+        let software = gpu.adapter_info.device_type == wgpu::DeviceType::Cpu;
         Ok(Camera {
             gpu,
             spec: scene.camera.clone(),
@@ -123,6 +128,7 @@ impl Camera {
             frames_in_parts: true,
             post: post::PostProcess::new(w, h, &scene.randomization),
             kept: None,
+            raster: software.then(raster::Raster::new),
         })
     }
 
@@ -454,10 +460,24 @@ impl Camera {
             }
             (Target::Frame, None) => self.gpu.draw(list, rgb).map(|_| None),
             (Target::Kept(None), _) => self.gpu.redraw_kept(list, None, rgb).map(|_| None),
-            (Target::Kept(Some(_)), _) => {
-                self.gpu.begin_redraw_kept(list, Some(&self.batches), rgb)
-            }
+            (Target::Kept(Some(_)), _) => match self.raster.as_mut() {
+                Some(raster) => {
+                    raster.redraw(&list, &self.batches, model.width, model.height, rgb);
+                    Ok(None)
+                }
+                None => self.gpu.begin_redraw_kept(list, Some(&self.batches), rgb),
+            },
         }
+    }
+
+    /// Whether the regions of the kept frame that a watching frame redraws
+    /// are drawn on the processor (the default where the adapter is a
+    /// software rasterizer: the same pixels up to rounding, without the
+    /// device's round trip) or by the device (the default on a GPU). The
+    /// kept frame is drawn afresh at the next watching frame.
+    pub fn redraw_regions_on_processor(&mut self, on: bool) {
+        self.raster = on.then(raster::Raster::new);
+        self.kept = None;
     }
 
     /// Whether whole frames are drawn in parts where only some of the

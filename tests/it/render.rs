@@ -498,6 +498,59 @@ fn a_watching_frame_redraws_what_moved_and_only_that() {
     );
 }
 
+#[test]
+fn a_region_redrawn_on_the_processor_is_the_region_the_device_redraws() {
+    use marineblue::sim::hand::HandJob;
+    let scene = default_scene();
+    let (Some(mut device), Some(mut processor)) = (camera(&scene), camera(&scene)) else {
+        return;
+    };
+    device.redraw_regions_on_processor(false);
+    processor.redraw_regions_on_processor(true);
+    // The hand carries a pawn two squares on and goes back: its boxes and
+    // the pawn move through the kept frame, over squares and pieces.
+    let mut world = settled(&scene, &Board::default());
+    let pawn = world.piece_on(shakmaty::Square::E2).unwrap();
+    world.hand.push(HandJob::Transfer {
+        piece: pawn,
+        to_mm: frames::square_center_mm(&scene, 4, 3),
+        scatter: true,
+    });
+    world.hand.push(HandJob::Rest);
+    let (mut a, mut b) = (RgbImage::new(640, 480), RgbImage::new(640, 480));
+    let (mut off, mut far_off, mut values, mut moved) = (0usize, 0usize, 0usize, 0usize);
+    let mut before = a.clone();
+    for _ in 0..40 {
+        world.run_for(0.1);
+        device.watch_into(&world, &mut a).unwrap();
+        processor.watch_into(&world, &mut b).unwrap();
+        values += a.as_raw().len();
+        for (p, q) in a.as_raw().iter().zip(b.as_raw()) {
+            off += (p != q) as usize;
+            far_off += (p.abs_diff(*q) > 2) as usize;
+        }
+        moved += a
+            .as_raw()
+            .iter()
+            .zip(before.as_raw())
+            .filter(|(p, q)| p.abs_diff(**q) > 40)
+            .count();
+        before.clone_from(&a);
+    }
+    assert!(
+        moved > 10_000,
+        "the hand hardly moved: {moved} values changed"
+    );
+    // The same pixels up to rounding: colours a level apart where the two
+    // sRGB encodings round differently, and an edge pixel here and there
+    // on the other side of its edge.
+    assert!(
+        far_off * 10_000 <= values,
+        "{far_off} of {values} values differ by more than 2 levels"
+    );
+    assert!(off * 200 <= values, "{off} of {values} values differ");
+}
+
 /// The pixel box a visual can cover seen by `m`: its 8 corners projected.
 fn outline(m: &CameraModel, v: &marineblue::sim::world::Visual) -> [f64; 4] {
     use marineblue::sim::world::VisualShape;
