@@ -18,8 +18,12 @@ use super::mesh::{self, Vertex};
 
 /// Draws regions of a kept frame on the processor.
 pub struct Raster {
-    cube: Vec<Vertex>,
-    cylinder: Vec<Vertex>,
+    cube: Mesh,
+    cylinder: Mesh,
+    /// The corners of the instance being drawn, and where those within
+    /// the depth range fall in the frame.
+    corners: Vec<ClipVertex>,
+    on_screen: Vec<Option<ScreenVertex>>,
     /// Depth of the region being drawn, row by row.
     depth: Vec<f32>,
     /// The linear light at which each sRGB level begins (levels 1–255).
@@ -74,8 +78,10 @@ impl Raster {
             *l = srgb_to_linear((k as f64 + 0.5) / 255.0) as f32;
         }
         Raster {
-            cube: mesh::cube(),
-            cylinder: mesh::cylinder(),
+            cube: Mesh::of(&mesh::cube()),
+            cylinder: Mesh::of(&mesh::cylinder()),
+            corners: Vec::new(),
+            on_screen: Vec::new(),
             depth: Vec::new(),
             levels,
         }
@@ -138,6 +144,49 @@ impl Raster {
     }
 }
 
+/// A clip-space corner in a `w` × `h` frame.
+fn screen(v: &ClipVertex, w: usize, h: usize) -> ScreenVertex {
+    let inv_w = 1.0 / v.clip[3];
+    ScreenVertex {
+        x: (v.clip[0] * inv_w * 0.5 + 0.5) * w as f64,
+        y: (0.5 - v.clip[1] * inv_w * 0.5) * h as f64,
+        z: v.clip[2] * inv_w,
+        inv_w,
+        normal: v.normal,
+    }
+}
+
+/// A mesh as corners and the triangles between them.
+#[derive(Default)]
+struct Mesh {
+    vertices: Vec<Vertex>,
+    triangles: Vec<[u16; 3]>,
+}
+
+impl Mesh {
+    /// The mesh of a list of triangles: corners that are the same
+    /// (position and normal) are one.
+    fn of(soup: &[Vertex]) -> Mesh {
+        let key = |v: &Vertex| (v.position.map(f32::to_bits), v.normal.map(f32::to_bits));
+        let mut vertices: Vec<Vertex> = Vec::new();
+        let mut index = |v: &Vertex| match vertices.iter().position(|u| key(u) == key(v)) {
+            Some(i) => i as u16,
+            None => {
+                vertices.push(*v);
+                (vertices.len() - 1) as u16
+            }
+        };
+        let triangles = soup
+            .chunks_exact(3)
+            .map(|t| [index(&t[0]), index(&t[1]), index(&t[2])])
+            .collect();
+        Mesh {
+            vertices,
+            triangles,
+        }
+    }
+}
+
 /// The run `r` of `all`; none where it does not lie in it.
 fn run<'a>(all: &'a [Instance], r: &std::ops::Range<u32>) -> &'a [Instance] {
     all.get(r.start as usize..r.end as usize).unwrap_or(&[])
@@ -148,7 +197,7 @@ impl Raster {
     #[allow(clippy::too_many_arguments)]
     fn draw_instance(
         &mut self,
-        mesh: &[Vertex],
+        mesh: &Mesh,
         i: &Instance,
         u: &super::gpu::FrameUniform,
         view_proj: &[[f32; 4]; 4],
@@ -167,29 +216,35 @@ impl Raster {
             tint: u.tint,
         };
         let [w, h] = size;
-        for tri in mesh.chunks_exact(3) {
-            let corner = |v: &Vertex| {
-                let p = v.position;
-                let c = [0, 1, 2, 3]
-                    .map(|r| mvp[0][r] * p[0] + mvp[1][r] * p[1] + mvp[2][r] * p[2] + mvp[3][r]);
-                let m = [0, 1, 2].map(|k| v.normal[k] * inv_scale2[k]);
-                let n =
-                    [0, 1, 2].map(|r| model[0][r] * m[0] + model[1][r] * m[1] + model[2][r] * m[2]);
-                ClipVertex {
-                    clip: c.map(f64::from),
-                    normal: normalize(n),
-                }
+        self.corners.clear();
+        self.on_screen.clear();
+        for v in &mesh.vertices {
+            let p = v.position;
+            let c = [0, 1, 2, 3]
+                .map(|r| mvp[0][r] * p[0] + mvp[1][r] * p[1] + mvp[2][r] * p[2] + mvp[3][r]);
+            let m = [0, 1, 2].map(|k| v.normal[k] * inv_scale2[k]);
+            let n = [0, 1, 2].map(|r| model[0][r] * m[0] + model[1][r] * m[1] + model[2][r] * m[2]);
+            let corner = ClipVertex {
+                clip: c.map(f64::from),
+                normal: normalize(n),
             };
-            let t = [corner(&tri[0]), corner(&tri[1]), corner(&tri[2])];
+            let within_depth = corner.clip[2] >= 0.0 && corner.clip[2] <= corner.clip[3];
+            self.on_screen
+                .push(within_depth.then(|| screen(&corner, w, h)));
+            self.corners.push(corner);
+        }
+        for tri in &mesh.triangles {
+            let [a, b, c] = tri.map(usize::from);
+            if let (Some(s0), Some(s1), Some(s2)) =
+                (self.on_screen[a], self.on_screen[b], self.on_screen[c])
+            {
+                self.fill_triangle([s0, s1, s2], &shading, rect, w, rgb);
+                continue;
+            }
+            let t = [self.corners[a], self.corners[b], self.corners[c]];
             // Wholly outside one plane of the view volume: nothing to draw.
             let outside = |f: &dyn Fn(&[f64; 4]) -> bool| t.iter().all(|v| f(&v.clip));
-            if outside(&|c| c[0] < -c[3])
-                || outside(&|c| c[0] > c[3])
-                || outside(&|c| c[1] < -c[3])
-                || outside(&|c| c[1] > c[3])
-                || outside(&|c| c[2] < 0.0)
-                || outside(&|c| c[2] > c[3])
-            {
+            if outside(&|c| c[2] < 0.0) || outside(&|c| c[2] > c[3]) {
                 continue;
             }
             let mut poly = [t[0]; 9];
@@ -197,19 +252,9 @@ impl Raster {
             if n < 3 {
                 continue;
             }
-            let screen = |v: &ClipVertex| {
-                let inv_w = 1.0 / v.clip[3];
-                ScreenVertex {
-                    x: (v.clip[0] * inv_w * 0.5 + 0.5) * w as f64,
-                    y: (0.5 - v.clip[1] * inv_w * 0.5) * h as f64,
-                    z: v.clip[2] * inv_w,
-                    inv_w,
-                    normal: v.normal,
-                }
-            };
-            let s0 = screen(&poly[0]);
+            let s0 = screen(&poly[0], w, h);
             for k in 1..n - 1 {
-                let (s1, s2) = (screen(&poly[k]), screen(&poly[k + 1]));
+                let (s1, s2) = (screen(&poly[k], w, h), screen(&poly[k + 1], w, h));
                 self.fill_triangle([s0, s1, s2], &shading, rect, w, rgb);
             }
         }

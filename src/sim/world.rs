@@ -588,17 +588,33 @@ impl World {
         }
         // The graveyard mat is level with the board in the table's colour: the
         // camera sees it as table, so it is not drawn (no overdraw).
-        let half = c_board + b.frame_width_mm;
-        out.push(Visual {
+        // The board: its frame, four strips around the squares. Under the
+        // squares the board's top is never seen (they stand on it, edge to
+        // edge), so it is not drawn: a camera would draw the whole playing
+        // area twice.
+        let fw = b.frame_width_mm;
+        let half = c_board + fw;
+        let board_part = |x: f64, y: f64, hx: f64, hy: f64| Visual {
             shape: VisualShape::Cuboid {
-                half: Vector::new(m(half), m(half), m(b.thickness_mm / 2.0)),
+                half: Vector::new(m(hx), m(hy), m(b.thickness_mm / 2.0)),
             },
             pose: Pose::from_parts(
                 Vector::new(m(centre.x), m(centre.y), -m(b.thickness_mm / 2.0)),
                 yaw,
-            ),
+            ) * Pose::from_translation(Vector::new(m(x), m(y), 0.0)),
             rgb: b.frame_rgb,
-        });
+        };
+        if fw > 0.0 {
+            let mid = c_board + fw / 2.0;
+            out.extend([
+                board_part(0.0, -mid, half, fw / 2.0),
+                board_part(0.0, mid, half, fw / 2.0),
+                board_part(-mid, 0.0, fw / 2.0, c_board),
+                board_part(mid, 0.0, fw / 2.0, c_board),
+            ]);
+        } else {
+            out.push(board_part(0.0, 0.0, half, half));
+        }
         for f in 0..8u8 {
             for r in 0..8u8 {
                 let c = frames::square_center_mm(s, f, r);
