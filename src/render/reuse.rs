@@ -28,8 +28,11 @@ const STEP_PX: [u32; 2] = [8, 8];
 /// pass) is that of a few thousand pixels.
 const MERGE_PX: f64 = 4_000.0;
 /// Parts of a whole frame are this many pixels in steps (their targets are
-/// kept by size, so sizes are few).
-const PART_STEP_PX: [u32; 2] = [64, 32];
+/// kept by size, so sizes are few). No multiple of 48 or 40 is a power of
+/// two, nor are the frame's 640 × 480: Mesa's software rasterizer compiles
+/// the code that resolves a multisampled target once for each kind of
+/// size (power of two or not, each side), 20–40 ms of every game's start.
+const PART_STEP_PX: [u32; 2] = [48, 40];
 /// Two parts of a whole frame are drawn as one where that draws at most
 /// this many more pixels: a part's own cost is its pass, its clear and its
 /// resolve.
