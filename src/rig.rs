@@ -24,9 +24,21 @@ pub enum RigError {
 /// # Errors
 /// No graphics adapter.
 pub fn frame_of(scene: &Scene, board: &Board, seed: u64) -> Result<RgbImage, RigError> {
+    let mut camera = Camera::new(scene, seed)?;
+    frame_with(&mut camera, scene, board, seed)
+}
+
+/// [`frame_of`] with the scene's camera (of that seed) open already: its
+/// first frame, as a new camera's.
+fn frame_with(
+    camera: &mut Camera,
+    scene: &Scene,
+    board: &Board,
+    seed: u64,
+) -> Result<RgbImage, RigError> {
     let mut world = World::new(scene, board, seed);
     world.settle(2.0);
-    let mut camera = Camera::new(scene, seed)?;
+    camera.restart();
     Ok(camera.capture(&world)?)
 }
 
@@ -47,7 +59,23 @@ pub fn vision_settings(scene: &Scene) -> CalibrationSettings {
 /// # Errors
 /// No adapter, or calibration failed on the frame.
 pub fn calibrate_vision(scene: &Scene, seed: u64) -> Result<VisionCalibration, RigError> {
-    let frame = frame_of(scene, &Board::default(), seed)?;
+    let mut camera = Camera::new(scene, seed)?;
+    calibrate_vision_with(&mut camera, scene, seed)
+}
+
+/// [`calibrate_vision`] with the scene's camera (of that seed) open
+/// already, started afresh after: a game's own camera calibrates, and one
+/// graphics device is opened (and its shaders compiled) a game, not two.
+///
+/// # Errors
+/// As [`calibrate_vision`].
+pub fn calibrate_vision_with(
+    camera: &mut Camera,
+    scene: &Scene,
+    seed: u64,
+) -> Result<VisionCalibration, RigError> {
+    let frame = frame_with(camera, scene, &Board::default(), seed)?;
+    camera.restart();
     Ok(calibration::calibrate(
         &frame,
         &Board::default(),
@@ -641,6 +669,15 @@ fn game_so_far(cfg: &GameConfig) -> (shakmaty::Chess, Vec<shakmaty::Move>) {
 /// # Errors
 /// No graphics adapter, or the person's engine cannot start.
 pub fn twin_table(cfg: &GameConfig) -> Result<TwinTable, GameError> {
+    let camera = Camera::new(&cfg.scene, cfg.seed).map_err(RigError::from)?;
+    twin_table_with(cfg, camera)
+}
+
+/// [`twin_table`] with the scene's camera (of the game's seed), as a new one.
+///
+/// # Errors
+/// As [`twin_table`].
+pub fn twin_table_with(cfg: &GameConfig, camera: Camera) -> Result<TwinTable, GameError> {
     use shakmaty::Position;
     let (start, moves) = game_so_far(cfg);
     let mut now = start.clone();
@@ -659,7 +696,7 @@ pub fn twin_table(cfg: &GameConfig) -> Result<TwinTable, GameError> {
     let person = SimPerson::new(spec, !cfg.robot_color, start, &moves, plan, cfg.seed)?;
     let mut table = TwinTable::new(
         World::new(&cfg.scene, now.board(), cfg.seed),
-        Camera::new(&cfg.scene, cfg.seed).map_err(RigError::from)?,
+        camera,
         Some(person),
     );
     table.faults = TwinFaults {
@@ -688,10 +725,11 @@ pub fn person_name(cfg: &GameConfig, table: &TwinTable) -> String {
 pub fn play_twin(cfg: &GameConfig) -> Result<Report, GameError> {
     let scene = &cfg.scene;
     let t_cal = std::time::Instant::now();
-    let vision_cal = calibrate_vision(scene, cfg.seed)?;
+    let mut camera = Camera::new(scene, cfg.seed).map_err(RigError::from)?;
+    let vision_cal = calibrate_vision_with(&mut camera, scene, cfg.seed)?;
     let robot_cal = calibrate_robot(scene, cfg.seed)?;
     let calibration_s = t_cal.elapsed().as_secs_f64();
-    let table = twin_table(cfg)?;
+    let table = twin_table_with(cfg, camera)?;
     let mut cfg = cfg.clone();
     cfg.opponent_name = person_name(&cfg, &table);
     crate::game::play_on(&cfg, Box::new(table), vision_cal, robot_cal, calibration_s)

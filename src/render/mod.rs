@@ -143,6 +143,14 @@ impl Camera {
         self.frames_taken
     }
 
+    /// Starts the frame count afresh: the frames taken after this are
+    /// those a new camera of the same scene and seed would take. The
+    /// device, and what it has compiled, are kept.
+    pub fn restart(&mut self) {
+        self.frames_taken = 0;
+        self.kept = None;
+    }
+
     /// The random draws of frame `index` (a pure function of seed and index).
     pub fn draws(&self, index: u64) -> FrameDraws {
         let r = &self.randomization;

@@ -499,6 +499,30 @@ fn a_watching_frame_redraws_what_moved_and_only_that() {
 }
 
 #[test]
+fn a_restarted_camera_takes_the_frames_a_new_one_takes() {
+    let scene = default_scene();
+    let (Some(mut used), Some(mut new)) = (camera(&scene), camera(&scene)) else {
+        return;
+    };
+    let mut world = settled(&scene, &Board::default());
+    let mut frame = RgbImage::new(640, 480);
+    used.capture_into(&world, &mut frame).unwrap();
+    used.watch_into(&world, &mut frame).unwrap();
+    used.restart();
+    let pawn = world.piece_on(shakmaty::Square::D2).unwrap();
+    world.nudge_piece(pawn, [0.0, 9.0]);
+    world.settle(1.0);
+    for _ in 0..2 {
+        assert!(used.capture(&world).unwrap() == new.capture(&world).unwrap());
+        let (mut a, mut b) = (RgbImage::new(640, 480), RgbImage::new(640, 480));
+        used.watch_into(&world, &mut a).unwrap();
+        new.watch_into(&world, &mut b).unwrap();
+        assert!(a == b, "the watching frames differ");
+    }
+    assert_eq!(used.frames_taken(), 4);
+}
+
+#[test]
 fn a_region_redrawn_on_the_processor_is_the_region_the_device_redraws() {
     use marineblue::sim::hand::HandJob;
     let scene = default_scene();
