@@ -314,7 +314,7 @@ impl Raster {
         };
         let depth = plane(&|s| s.z);
         let flat = v[0].normal == v[1].normal && v[0].normal == v[2].normal;
-        let flat_colour = flat.then(|| self.shade(v[0].normal, shading));
+        let flat_colour = flat.then(|| shade(&self.levels, v[0].normal, shading));
         let (q, nq) = if flat {
             (None, None)
         } else {
@@ -330,48 +330,68 @@ impl Raster {
                 continue;
             };
             let depth_row = (y - rect.y0) as usize * rect_width;
-            for x in a..=b {
-                let xc = x as f64 + 0.5;
-                let z = depth.at(xc, yc) as f32;
-                let d = &mut self.depth[depth_row + (x - rect.x0) as usize];
-                // Less, as the pipeline's depth test (NaN never passes).
-                let nearer = z < *d && z >= 0.0;
-                if !nearer {
-                    continue;
+            let (from, to) = ((a - rect.x0) as usize, (b - rect.x0) as usize);
+            let levels = &self.levels;
+            let depths = &mut self.depth[depth_row + from..=depth_row + to];
+            let pixels = &mut rgb[(y as usize * frame_width + a as usize) * 3
+                ..(y as usize * frame_width + b as usize + 1) * 3];
+            match flat_colour {
+                Some(colour) => {
+                    // Depth steps along the row: a plane.
+                    let mut z = depth.at(a as f64 + 0.5, yc);
+                    for (d, px) in depths.iter_mut().zip(pixels.chunks_exact_mut(3)) {
+                        let zf = z as f32;
+                        // Less, as the pipeline's depth test (NaN never passes).
+                        if zf < *d && zf >= 0.0 {
+                            *d = zf;
+                            px.copy_from_slice(&colour);
+                        }
+                        z += depth.dx;
+                    }
                 }
-                *d = z;
-                let colour = match (flat_colour, &q, &nq) {
-                    (Some(c), _, _) => c,
-                    (None, Some(q), Some(nq)) => {
+                None => {
+                    let (Some(q), Some(nq)) = (&q, &nq) else {
+                        continue;
+                    };
+                    for (k, (d, px)) in depths.iter_mut().zip(pixels.chunks_exact_mut(3)).enumerate() {
+                        let xc = (a + k as i64) as f64 + 0.5;
+                        let z = depth.at(xc, yc) as f32;
+                        if !(z < *d && z >= 0.0) {
+                            continue;
+                        }
+                        *d = z;
                         let inv = 1.0 / q.at(xc, yc);
                         let n = nq.map(|p| (p.at(xc, yc) * inv) as f32);
-                        self.shade(n, shading)
+                        px.copy_from_slice(&shade(levels, n, shading));
                     }
-                    _ => continue,
-                };
-                let at = (y as usize * frame_width + x as usize) * 3;
-                rgb[at..at + 3].copy_from_slice(&colour);
+                }
             }
         }
     }
 
-    /// The fragment shader: Lambert lighting of the (interpolated) normal,
-    /// sRGB-encoded.
-    fn shade(&self, normal: [f32; 3], s: &Shading) -> [u8; 3] {
-        let n = normalize(normal);
-        let d = n[0] * -s.light[0] + n[1] * -s.light[1] + n[2] * -s.light[2];
-        let diffuse = d.max(0.0) * s.light[3];
-        [0, 1, 2].map(|k| self.encode(s.albedo[k] * (s.tint[3] + diffuse) * s.tint[k]))
-    }
-
-    /// Linear light → sRGB level, rounded to the nearest (the target
-    /// format's encoding, clamped to 0–1).
+    /// [`encode`] with this rasterizer's levels.
     fn encode(&self, linear: f32) -> u8 {
-        if linear.is_nan() {
-            return 0;
-        }
-        self.levels.partition_point(|l| *l <= linear) as u8
+        encode(&self.levels, linear)
     }
+}
+
+/// The fragment shader: Lambert lighting of the (interpolated) normal,
+/// sRGB-encoded.
+fn shade(levels: &[f32; 255], normal: [f32; 3], s: &Shading) -> [u8; 3] {
+    let n = normalize(normal);
+    let d = n[0] * -s.light[0] + n[1] * -s.light[1] + n[2] * -s.light[2];
+    let diffuse = d.max(0.0) * s.light[3];
+    [0, 1, 2].map(|k| encode(levels, s.albedo[k] * (s.tint[3] + diffuse) * s.tint[k]))
+}
+
+/// Linear light → sRGB level, rounded to the nearest (the target format's
+/// encoding, clamped to 0–1), from the linear light at which each level
+/// begins.
+fn encode(levels: &[f32; 255], linear: f32) -> u8 {
+    if linear.is_nan() {
+        return 0;
+    }
+    levels.partition_point(|l| *l <= linear) as u8
 }
 
 /// An edge's function `e(x, y) = a·x + b·y + c`: ≥ 0 on the inside of a
