@@ -99,7 +99,6 @@ struct Targets {
 pub struct Gpu {
     device: wgpu::Device,
     queue: wgpu::Queue,
-    pub adapter_info: wgpu::AdapterInfo,
     pipeline: wgpu::RenderPipeline,
     /// The pipeline of one sample per pixel, where `pipeline` has several.
     single_sample: Option<wgpu::RenderPipeline>,
@@ -160,7 +159,7 @@ fn quietly<T>(f: impl FnOnce() -> T) -> T {
 
 /// The adapter: `WGPU_BACKEND` / `WGPU_ADAPTER_NAME` when set; otherwise the
 /// primary backends (Vulkan, Metal, DX12) first and GL only when they offer none.
-fn open_adapter() -> Result<wgpu::Adapter, RenderError> {
+pub fn open_adapter() -> Result<wgpu::Adapter, RenderError> {
     quietly(open_adapter_loudly)
 }
 
@@ -218,8 +217,16 @@ fn open_adapter_loudly() -> Result<wgpu::Adapter, RenderError> {
 impl Gpu {
     /// Opens an adapter (honouring `WGPU_BACKEND`, `WGPU_ADAPTER_NAME`) and builds everything.
     pub fn new(width: u32, height: u32, samples: u32) -> Result<Gpu, RenderError> {
-        let adapter = open_adapter()?;
-        let adapter_info = adapter.get_info();
+        Gpu::with_adapter(open_adapter()?, width, height, samples)
+    }
+
+    /// [`Gpu::new`] on an adapter already open.
+    pub fn with_adapter(
+        adapter: wgpu::Adapter,
+        width: u32,
+        height: u32,
+        samples: u32,
+    ) -> Result<Gpu, RenderError> {
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("marineblue camera"),
             required_features: wgpu::Features::empty(),
@@ -385,7 +392,6 @@ impl Gpu {
         Ok(Gpu {
             device,
             queue,
-            adapter_info,
             pipeline,
             single_sample,
             uniform,

@@ -66,11 +66,20 @@ pub enum RenderError {
     Device(String),
     #[error("{0} objects in one frame exceed the camera's capacity of {max}", max = gpu::MAX_INSTANCES)]
     TooManyObjects(usize),
+    #[error("{RENDERER_VAR}={0:?}: the renderer is `device` (the graphics adapter draws) or `processor` (the camera's own rasterizer draws); unset, the processor draws where the adapter is a software rasterizer")]
+    Renderer(String),
 }
+
+/// Chooses who draws the frames: `device` or `processor` (unset: the
+/// processor where the adapter is a software rasterizer, else the device).
+pub const RENDERER_VAR: &str = "MARINEBLUE_RENDERER";
 
 /// The overhead camera.
 pub struct Camera {
-    gpu: Gpu,
+    /// The graphics device; opened when it draws (not on a software
+    /// adapter, where the processor does).
+    gpu: Option<Gpu>,
+    adapter_info: wgpu::AdapterInfo,
     spec: CameraSpec,
     lights: Lights,
     randomization: Randomization,
@@ -88,8 +97,7 @@ pub struct Camera {
     post: post::PostProcess,
     /// The last watching frame at the nominal pose and light (`watch_into`).
     kept: Option<reuse::KeptFrame>,
-    /// Redraws the kept frame's regions on the processor
-    /// ([`Camera::redraw_regions_on_processor`]).
+    /// Draws the frames on the processor ([`Camera::render_on_processor`]).
     raster: Option<raster::Raster>,
 }
 
@@ -111,10 +119,22 @@ impl Camera {
     /// No adapter, or the device refused the pipeline.
     pub fn new(scene: &Scene, seed: u64) -> Result<Camera, RenderError> {
         let [w, h] = scene.camera.resolution;
-        let gpu = Gpu::new(w, h, scene.camera.msaa_samples)?;
-        let software = gpu.adapter_info.device_type == wgpu::DeviceType::Cpu;
+        let adapter = gpu::open_adapter()?;
+        let adapter_info = adapter.get_info();
+        let on_processor = match std::env::var(RENDERER_VAR) {
+            Ok(v) if v == "processor" => true,
+            Ok(v) if v == "device" => false,
+            Ok(v) if !v.is_empty() => return Err(RenderError::Renderer(v)),
+            _ => adapter_info.device_type == wgpu::DeviceType::Cpu,
+        };
+        let gpu = if on_processor {
+            None
+        } else {
+            Some(Gpu::with_adapter(adapter, w, h, scene.camera.msaa_samples)?)
+        };
         Ok(Camera {
             gpu,
+            adapter_info,
             spec: scene.camera.clone(),
             lights: scene.lights.clone(),
             randomization: scene.randomization.clone(),
@@ -128,14 +148,19 @@ impl Camera {
             frames_in_parts: true,
             post: post::PostProcess::new(w, h, &scene.randomization),
             kept: None,
-            raster: software.then(raster::Raster::new),
+            raster: on_processor.then(raster::Raster::new),
         })
     }
 
-    /// The adapter in use, e.g. "llvmpipe (LLVM 15.0.6, 256 bits) (Vulkan)".
+    /// Who draws: the adapter, e.g. "llvmpipe (LLVM 15.0.6, 256 bits)
+    /// (Vulkan)", or "processor (adapter: …)".
     pub fn adapter_name(&self) -> String {
-        let i = &self.gpu.adapter_info;
-        format!("{} ({:?})", i.name, i.backend)
+        let i = &self.adapter_info;
+        let adapter = format!("{} ({:?})", i.name, i.backend);
+        match self.raster {
+            Some(_) => format!("processor (adapter: {adapter})"),
+            None => adapter,
+        }
     }
 
     /// Frames taken so far.
@@ -280,8 +305,8 @@ impl Camera {
                 reuse::develop_rows(&kept.rgb, wu, hu, &source, gains, out.as_mut(), &|y| {
                     !stale[y]
                 });
-                if let Some(redraw) = redraw {
-                    self.gpu.finish_redraw_kept(redraw, &mut kept.rgb)?;
+                if let (Some(redraw), Some(gpu)) = (redraw, self.gpu.as_mut()) {
+                    gpu.finish_redraw_kept(redraw, &mut kept.rgb)?;
                 }
                 reuse::develop_rows(&kept.rgb, wu, hu, &source, gains, out.as_mut(), &|y| {
                     stale[y]
@@ -333,9 +358,12 @@ impl Camera {
         target: Target<'_>,
         rgb: &mut [u8],
     ) -> Result<(), RenderError> {
-        match self.begin_draw(visuals, model, light, target, rgb)? {
-            Some(redraw) => self.gpu.finish_redraw_kept(redraw, rgb),
-            None => Ok(()),
+        match (
+            self.begin_draw(visuals, model, light, target, rgb)?,
+            self.gpu.as_mut(),
+        ) {
+            (Some(redraw), Some(gpu)) => gpu.finish_redraw_kept(redraw, rgb),
+            _ => Ok(()),
         }
     }
 
@@ -448,6 +476,34 @@ impl Camera {
             cylinders: &self.cylinders,
             background,
         };
+        let (w, h) = (model.width, model.height);
+        let samples = self.spec.msaa_samples;
+        // The whole frame as one batch, where it is not drawn in batches.
+        let whole = gpu::Batch {
+            region: Region::whole(w, h),
+            cubes: 0..list.cubes.len() as u32,
+            cylinders: 0..list.cylinders.len() as u32,
+        };
+        let gpu = match (self.raster.as_mut(), self.gpu.as_mut()) {
+            (Some(raster), _) => {
+                match (target, parts) {
+                    (Target::Frame, Some(_)) => {
+                        raster.draw_frame(&list, &self.batches, w, h, samples, rgb)
+                    }
+                    (Target::Frame, None) | (Target::Kept(None), _) => {
+                        raster.draw_frame(&list, &[whole], w, h, samples, rgb)
+                    }
+                    (Target::Kept(Some(_)), _) => raster.redraw(&list, &self.batches, w, h, rgb),
+                }
+                return Ok(None);
+            }
+            (None, Some(gpu)) => gpu,
+            (None, None) => {
+                return Err(RenderError::Device(
+                    "the camera has neither a device nor the processor to draw".into(),
+                ))
+            }
+        };
         match (target, parts) {
             (Target::Frame, Some(_)) => {
                 let clip = model.clip_from_board();
@@ -457,35 +513,36 @@ impl Camera {
                     .map(|b| gpu::Part {
                         batch: b.clone(),
                         uniform: FrameUniform {
-                            view_proj: to_cols(
-                                &(part_from_frame(&b.region, model.width, model.height) * clip),
-                            ),
+                            view_proj: to_cols(&(part_from_frame(&b.region, w, h) * clip)),
                             ..uniform
                         },
                     })
                     .collect();
-                self.gpu.draw_parts(list, &parts, rgb).map(|_| None)
+                gpu.draw_parts(list, &parts, rgb).map(|_| None)
             }
-            (Target::Frame, None) => self.gpu.draw(list, rgb).map(|_| None),
-            (Target::Kept(None), _) => self.gpu.redraw_kept(list, None, rgb).map(|_| None),
-            (Target::Kept(Some(_)), _) => match self.raster.as_mut() {
-                Some(raster) => {
-                    raster.redraw(&list, &self.batches, model.width, model.height, rgb);
-                    Ok(None)
-                }
-                None => self.gpu.begin_redraw_kept(list, Some(&self.batches), rgb),
-            },
+            (Target::Frame, None) => gpu.draw(list, rgb).map(|_| None),
+            (Target::Kept(None), _) => gpu.redraw_kept(list, None, rgb).map(|_| None),
+            (Target::Kept(Some(_)), _) => gpu.begin_redraw_kept(list, Some(&self.batches), rgb),
         }
     }
 
-    /// Whether the regions of the kept frame that a watching frame redraws
-    /// are drawn on the processor (the default where the adapter is a
-    /// software rasterizer: the same pixels up to rounding, without the
-    /// device's round trip) or by the device (the default on a GPU). The
-    /// kept frame is drawn afresh at the next watching frame.
-    pub fn redraw_regions_on_processor(&mut self, on: bool) {
+    /// Whether the camera's frames are drawn on the processor by its own
+    /// rasterizer (the default where the adapter is a software rasterizer:
+    /// the same frames up to rounding, several times faster) or by the
+    /// graphics device (the default on a GPU); `MARINEBLUE_RENDERER`
+    /// chooses as well. The kept frame of watching frames is drawn afresh
+    /// at the next one.
+    ///
+    /// # Errors
+    /// The device could not be opened (for `false`).
+    pub fn render_on_processor(&mut self, on: bool) -> Result<(), RenderError> {
+        if !on && self.gpu.is_none() {
+            let [w, h] = self.spec.resolution;
+            self.gpu = Some(Gpu::new(w, h, self.spec.msaa_samples)?);
+        }
         self.raster = on.then(raster::Raster::new);
         self.kept = None;
+        Ok(())
     }
 
     /// Whether whole frames are drawn in parts where only some of the

@@ -1,33 +1,74 @@
-//! The kept frame's regions redrawn on the processor, for adapters that
-//! are software rasterizers themselves (Mesa's lavapipe and llvmpipe).
+//! The camera's frames drawn on the processor, for adapters that are
+//! software rasterizers themselves (Mesa's lavapipe and llvmpipe).
 //!
-//! A watching frame redraws a few small regions of the kept frame at one
-//! sample per pixel. On a software adapter most of that time goes to the
-//! device's general machinery (a submission, a render pass over the whole
-//! target, a read-back), not to the few thousand pixels drawn. Here the
-//! same draw — the same meshes and instances, the same projection, back
-//! faces culled, depth tested (less, cleared to the far plane), shaded as
-//! `scene.wgsl` shades it and sRGB-encoded — is done in the frame's own
+//! The twin's scene is boxes and cylinders, Lambert-lit. A general
+//! software rasterizer spends most of a frame on machinery this scene
+//! does not need: a submission and a render pass over whole targets, four
+//! samples cleared, tested and resolved where a flat face covers a pixel
+//! whole, a read-back. Here the same draw — the same meshes and instances,
+//! the same projection, back faces culled, depth tested (less, cleared to
+//! the far plane), shaded as `scene.wgsl` shades it (once a pixel, at its
+//! centre), sRGB-encoded, and multisampled at the standard four sample
+//! positions and resolved in linear light — is done in the frame's own
 //! memory. The pixels agree with the device's up to rounding: the
 //! rasterizers snap edges and round the sRGB encoding each their own way,
-//! so an edge pixel may fall on the other side of its edge and a colour
-//! may be one level apart (`render::a_region_redrawn_on_the_processor_is_the_region_the_device_redraws`).
+//! so an edge sample may fall on the other side of its edge and a colour
+//! may be a level apart (`render::a_frame_drawn_on_the_processor_is_the_frame_the_device_draws`).
 
-use super::gpu::{Batch, DrawList, Instance};
+use super::gpu::{Batch, DrawList, FrameUniform, Instance};
 use super::mesh::{self, Vertex};
 
-/// Draws regions of a kept frame on the processor.
+/// Draws frames, and regions of frames, on the processor.
 pub struct Raster {
-    cube: Mesh,
-    cylinder: Mesh,
+    meshes: Meshes,
     /// The corners of the instance being drawn, and where those within
     /// the depth range fall in the frame.
-    corners: Vec<ClipVertex>,
-    on_screen: Vec<Option<ScreenVertex>>,
-    /// Depth of the region being drawn, row by row.
+    scratch: Corners,
+    /// Depth of the rectangle being drawn, row by row (a plane a sample).
     depth: Vec<f32>,
+    /// Colour of each sample of a multisampled rectangle (a plane a sample).
+    samples: Vec<u8>,
     /// The linear light at which each sRGB level begins (levels 1–255).
     levels: [f32; 255],
+    /// Each sRGB level's linear light.
+    linear: [f32; 256],
+}
+
+/// The unit meshes, indexed.
+#[derive(Default)]
+struct Meshes {
+    cube: Mesh,
+    cylinder: Mesh,
+}
+
+/// Scratch of one instance's corners.
+#[derive(Default)]
+struct Corners {
+    clip: Vec<ClipVertex>,
+    on_screen: Vec<Option<ScreenVertex>>,
+}
+
+/// Where a pixel's samples lie in it: its centre, or the standard pattern
+/// of four (Vulkan's and WebGPU's).
+const ONE_SAMPLE: [[f64; 2]; 1] = [[0.5, 0.5]];
+const FOUR_SAMPLES: [[f64; 2]; 4] = [
+    [0.375, 0.125],
+    [0.875, 0.375],
+    [0.125, 0.625],
+    [0.625, 0.875],
+];
+
+/// What triangles are drawn into: a rectangle of the frame, and each
+/// pixel's samples one after another: their depths (rows of the
+/// rectangle's width) and colours (sRGB, 3 bytes a sample: rows `stride`
+/// pixels apart, starting at pixel `origin` of the frame).
+struct Target<'a> {
+    rect: Rect,
+    offsets: &'a [[f64; 2]],
+    depth: &'a mut [f32],
+    colour: &'a mut [u8],
+    stride: usize,
+    origin: [i64; 2],
 }
 
 /// A corner of a clipped triangle: clip coordinates and the normal.
@@ -57,6 +98,28 @@ struct Rect {
     y1: i64,
 }
 
+impl Rect {
+    /// A region of a `width` × `height` frame, clipped to it; `None` when
+    /// nothing of it is left.
+    fn of(r: &super::gpu::Region, width: u32, height: u32) -> Option<Rect> {
+        let rect = Rect {
+            x0: i64::from(r.x.min(width)),
+            y0: i64::from(r.y.min(height)),
+            x1: i64::from(r.x.saturating_add(r.width).min(width)),
+            y1: i64::from(r.y.saturating_add(r.height).min(height)),
+        };
+        (rect.x0 < rect.x1 && rect.y0 < rect.y1).then_some(rect)
+    }
+
+    fn width(&self) -> usize {
+        (self.x1 - self.x0) as usize
+    }
+
+    fn height(&self) -> usize {
+        (self.y1 - self.y0) as usize
+    }
+}
+
 /// What one instance shades with: its albedo in linear light and the light.
 #[derive(Debug, Clone, Copy)]
 struct Shading {
@@ -78,20 +141,23 @@ impl Raster {
             *l = srgb_to_linear((k as f64 + 0.5) / 255.0) as f32;
         }
         Raster {
-            cube: Mesh::of(&mesh::cube()),
-            cylinder: Mesh::of(&mesh::cylinder()),
-            corners: Vec::new(),
-            on_screen: Vec::new(),
+            meshes: Meshes {
+                cube: Mesh::of(&mesh::cube()),
+                cylinder: Mesh::of(&mesh::cylinder()),
+            },
+            scratch: Corners::default(),
             depth: Vec::new(),
+            samples: Vec::new(),
             levels,
+            linear: std::array::from_fn(|k| srgb_to_linear(k as f64 / 255.0) as f32),
         }
     }
 
     /// Redraws each batch's region of `rgb` (a `width` × `height` sRGB
-    /// frame, 3 bytes a pixel): cleared to the list's background, then its
-    /// runs of the instance lists drawn, cylinders first, as the device
-    /// draws them. Regions and runs outside the frame or the lists are
-    /// clipped to them.
+    /// frame, 3 bytes a pixel) at one sample per pixel: cleared to the
+    /// list's background, then its runs of the instance lists drawn,
+    /// cylinders first, as the device draws them. Regions and runs outside
+    /// the frame or the lists are clipped to them.
     pub fn redraw(
         &mut self,
         list: &DrawList<'_>,
@@ -104,44 +170,437 @@ impl Raster {
         if rgb.len() != w * h * 3 {
             return;
         }
-        let u = list.uniform;
-        let view_proj = u.view_proj;
-        let background = [0, 1, 2].map(|k| self.encode(u.background[k]));
+        let background = self.background(list.uniform);
         for b in batches {
-            let r = &b.region;
-            let rect = Rect {
-                x0: i64::from(r.x.min(width)),
-                y0: i64::from(r.y.min(height)),
-                x1: i64::from(r.x.saturating_add(r.width).min(width)),
-                y1: i64::from(r.y.saturating_add(r.height).min(height)),
-            };
-            if rect.x0 >= rect.x1 || rect.y0 >= rect.y1 {
+            let Some(rect) = Rect::of(&b.region, width, height) else {
                 continue;
-            }
-            let (rw, rh) = ((rect.x1 - rect.x0) as usize, (rect.y1 - rect.y0) as usize);
+            };
             for y in rect.y0 as usize..rect.y1 as usize {
                 let row = &mut rgb[(y * w + rect.x0 as usize) * 3..(y * w + rect.x1 as usize) * 3];
-                for px in row.chunks_exact_mut(3) {
-                    px.copy_from_slice(&background);
-                }
+                fill(row, &background);
             }
             self.depth.clear();
-            self.depth.resize(rw * rh, 1.0);
-            let (cylinders, cubes) = (run(list.cylinders, &b.cylinders), run(list.cubes, &b.cubes));
-            let (cylinder, cube) = (
-                std::mem::take(&mut self.cylinder),
-                std::mem::take(&mut self.cube),
+            self.depth.resize(rect.width() * rect.height(), 1.0);
+            let mut target = Target {
+                rect,
+                offsets: &ONE_SAMPLE,
+                depth: &mut self.depth,
+                colour: rgb,
+                stride: w,
+                origin: [0, 0],
+            };
+            draw_batch(
+                &self.meshes,
+                list,
+                b,
+                [w, h],
+                &mut target,
+                &self.levels,
+                &mut self.scratch,
             );
-            for i in cylinders {
-                self.draw_instance(&cylinder, i, u, &view_proj, rect, [w, h], rgb);
-            }
-            for i in cubes {
-                self.draw_instance(&cube, i, u, &view_proj, rect, [w, h], rgb);
-            }
-            self.cylinder = cylinder;
-            self.cube = cube;
         }
     }
+
+    /// Draws a whole frame into `rgb` (a `width` × `height` sRGB frame, 3
+    /// bytes a pixel) with `samples` samples a pixel (1 or 4; resolved in
+    /// linear light): the background everywhere, and each batch's region
+    /// drawn from its runs of the instance lists. Batches must cover
+    /// every pixel anything but the background covers.
+    pub fn draw_frame(
+        &mut self,
+        list: &DrawList<'_>,
+        batches: &[Batch],
+        width: u32,
+        height: u32,
+        samples: u32,
+        rgb: &mut [u8],
+    ) {
+        let (w, h) = (width as usize, height as usize);
+        if rgb.len() != w * h * 3 {
+            return;
+        }
+        let background = self.background(list.uniform);
+        fill(rgb, &background);
+        if samples <= 1 {
+            self.redraw(list, batches, width, height, rgb);
+            return;
+        }
+        for b in batches {
+            let Some(rect) = Rect::of(&b.region, width, height) else {
+                continue;
+            };
+            let n = rect.width() * rect.height();
+            let k = FOUR_SAMPLES.len();
+            self.depth.clear();
+            self.depth.resize(n * k, 1.0);
+            self.samples.resize(n * k * 3, 0);
+            fill(&mut self.samples, &background);
+            let mut target = Target {
+                rect,
+                offsets: &FOUR_SAMPLES,
+                depth: &mut self.depth,
+                colour: &mut self.samples,
+                stride: rect.width(),
+                origin: [rect.x0, rect.y0],
+            };
+            draw_batch(
+                &self.meshes,
+                list,
+                b,
+                [w, h],
+                &mut target,
+                &self.levels,
+                &mut self.scratch,
+            );
+            self.resolve(rect, w, rgb);
+        }
+    }
+
+    /// Each pixel of `rect` in `rgb` from its samples: the mean of their
+    /// linear light, encoded (a pixel whose samples agree is their colour).
+    fn resolve(&self, rect: Rect, frame_width: usize, rgb: &mut [u8]) {
+        let k = FOUR_SAMPLES.len();
+        for y in 0..rect.height() {
+            let out = (rect.y0 as usize + y) * frame_width + rect.x0 as usize;
+            let row = &self.samples[y * rect.width() * k * 3..(y + 1) * rect.width() * k * 3];
+            for (x, s) in row.chunks_exact(k * 3).enumerate() {
+                let o = (out + x) * 3;
+                let first = &s[..3];
+                if s[3..].chunks_exact(3).all(|c| c == first) {
+                    rgb[o..o + 3].copy_from_slice(first);
+                    continue;
+                }
+                for c in 0..3 {
+                    let sum: f32 = s.chunks_exact(3).map(|p| self.linear[p[c] as usize]).sum();
+                    rgb[o + c] = encode(&self.levels, sum / k as f32);
+                }
+            }
+        }
+    }
+
+    /// The clear colour, encoded.
+    fn background(&self, u: &FrameUniform) -> [u8; 3] {
+        [0, 1, 2].map(|k| encode(&self.levels, u.background[k]))
+    }
+
+    /// [`encode`] with this rasterizer's levels.
+    #[cfg(test)]
+    fn encode(&self, linear: f32) -> u8 {
+        encode(&self.levels, linear)
+    }
+}
+
+/// `out`, 3 bytes a pixel, all `colour`.
+fn fill(out: &mut [u8], colour: &[u8; 3]) {
+    for px in out.chunks_exact_mut(3) {
+        px.copy_from_slice(colour);
+    }
+}
+
+/// Draws a batch's runs of the instance lists (cylinders first, as the
+/// device draws them) into `target`.
+fn draw_batch(
+    meshes: &Meshes,
+    list: &DrawList<'_>,
+    b: &Batch,
+    size: [usize; 2],
+    target: &mut Target<'_>,
+    levels: &[f32; 255],
+    scratch: &mut Corners,
+) {
+    for i in run(list.cylinders, &b.cylinders) {
+        draw_instance(
+            &meshes.cylinder,
+            i,
+            list.uniform,
+            size,
+            target,
+            levels,
+            scratch,
+        );
+    }
+    for i in run(list.cubes, &b.cubes) {
+        draw_instance(&meshes.cube, i, list.uniform, size, target, levels, scratch);
+    }
+}
+
+/// Draws one instance of `mesh` into `target` of a `size` frame.
+fn draw_instance(
+    mesh: &Mesh,
+    i: &Instance,
+    u: &FrameUniform,
+    size: [usize; 2],
+    target: &mut Target<'_>,
+    levels: &[f32; 255],
+    scratch: &mut Corners,
+) {
+    let model = i.model;
+    // As the vertex shader: view_proj × model × position, in single
+    // precision; normals by the model's rotation and inverse scale.
+    let mvp = mul_cols(&u.view_proj, &model);
+    let inv_scale2 = [0, 1, 2].map(|k| 1.0 / (i.scale[k] * i.scale[k]));
+    let shading = Shading {
+        albedo: [0, 1, 2].map(|k| srgb_to_linear(f64::from(i.color[k])) as f32),
+        light: u.light,
+        tint: u.tint,
+    };
+    let [w, h] = size;
+    scratch.clip.clear();
+    scratch.on_screen.clear();
+    for v in &mesh.vertices {
+        let p = v.position;
+        let c = [0, 1, 2, 3]
+            .map(|r| mvp[0][r] * p[0] + mvp[1][r] * p[1] + mvp[2][r] * p[2] + mvp[3][r]);
+        let m = [0, 1, 2].map(|k| v.normal[k] * inv_scale2[k]);
+        let n = [0, 1, 2].map(|r| model[0][r] * m[0] + model[1][r] * m[1] + model[2][r] * m[2]);
+        let corner = ClipVertex {
+            clip: c.map(f64::from),
+            normal: normalize(n),
+        };
+        let within_depth = corner.clip[2] >= 0.0 && corner.clip[2] <= corner.clip[3];
+        scratch
+            .on_screen
+            .push(within_depth.then(|| screen(&corner, w, h)));
+        scratch.clip.push(corner);
+    }
+    for tri in &mesh.triangles {
+        let [a, b, c] = tri.map(usize::from);
+        let on = &scratch.on_screen;
+        if let (Some(s0), Some(s1), Some(s2)) = (on[a], on[b], on[c]) {
+            fill_triangle([s0, s1, s2], &shading, target, levels);
+            continue;
+        }
+        let t = [scratch.clip[a], scratch.clip[b], scratch.clip[c]];
+        // Wholly outside one plane of the view volume: nothing to draw.
+        let outside = |f: &dyn Fn(&[f64; 4]) -> bool| t.iter().all(|v| f(&v.clip));
+        if outside(&|c| c[2] < 0.0) || outside(&|c| c[2] > c[3]) {
+            continue;
+        }
+        let mut poly = [t[0]; 9];
+        let n = clip_depth(&t, &mut poly);
+        if n < 3 {
+            continue;
+        }
+        let s0 = screen(&poly[0], w, h);
+        for k in 1..n - 1 {
+            let (s1, s2) = (screen(&poly[k], w, h), screen(&poly[k + 1], w, h));
+            fill_triangle([s0, s1, s2], &shading, target, levels);
+        }
+    }
+}
+
+/// Fills one triangle's samples (those inside it) within the target's
+/// rectangle, where each is nearer than what is there. A pixel is shaded
+/// once, at its centre, for all its samples the triangle covers.
+fn fill_triangle(
+    v: [ScreenVertex; 3],
+    shading: &Shading,
+    target: &mut Target<'_>,
+    levels: &[f32; 255],
+) {
+    // Front faces turn counter-clockwise as seen (WebGPU's default):
+    // their signed area in pixel coordinates (y down) is negative.
+    let area = (v[1].x - v[0].x) * (v[2].y - v[0].y) - (v[1].y - v[0].y) * (v[2].x - v[0].x);
+    if area.is_nan() || area >= 0.0 {
+        return;
+    }
+    // Reordered to a positive signed area: inside, every edge function is ≥ 0.
+    let v = [v[0], v[2], v[1]];
+    let area = -area;
+    let min = |f: fn(&ScreenVertex) -> f64| v.iter().map(f).fold(f64::INFINITY, f64::min);
+    let max = |f: fn(&ScreenVertex) -> f64| v.iter().map(f).fold(f64::NEG_INFINITY, f64::max);
+    let (min_x, max_x, min_y, max_y) = (min(|s| s.x), max(|s| s.x), min(|s| s.y), max(|s| s.y));
+    let rect = target.rect;
+    if max_x < rect.x0 as f64
+        || min_x > rect.x1 as f64
+        || max_y < rect.y0 as f64
+        || min_y > rect.y1 as f64
+    {
+        return;
+    }
+    let edges = [
+        Edge::new(&v[0], &v[1]),
+        Edge::new(&v[1], &v[2]),
+        Edge::new(&v[2], &v[0]),
+    ];
+    // Depth, and 1/w and normal/w for the normal, are planes in the frame.
+    let plane = |f: &dyn Fn(&ScreenVertex) -> f64| {
+        let (d1, d2) = (f(&v[1]) - f(&v[0]), f(&v[2]) - f(&v[0]));
+        let (ex1, ey1, ex2, ey2) = (
+            v[1].x - v[0].x,
+            v[1].y - v[0].y,
+            v[2].x - v[0].x,
+            v[2].y - v[0].y,
+        );
+        let dx = (d1 * ey2 - d2 * ey1) / area;
+        let dy = (d2 * ex1 - d1 * ex2) / area;
+        Plane {
+            at0: f(&v[0]) - dx * v[0].x - dy * v[0].y,
+            dx,
+            dy,
+        }
+    };
+    let depth = plane(&|s| s.z);
+    let flat = v[0].normal == v[1].normal && v[0].normal == v[2].normal;
+    let flat_colour = flat.then(|| shade(levels, v[0].normal, shading));
+    let normal_planes = (!flat).then(|| {
+        (
+            plane(&|s| s.inv_w),
+            [0, 1, 2].map(|k| plane(&|s| f64::from(s.normal[k]) * s.inv_w)),
+        )
+    });
+    let rect_width = rect.width();
+    let n = target.offsets.len();
+    // Each sample's span on the row, and its depth at the span's start.
+    let mut spans = [(0i64, -1i64, 0.0f64); 4];
+    for y in rect.y0.max((min_y - 1.0).floor() as i64)..rect.y1.min(max_y.ceil() as i64 + 1) {
+        let (mut lo, mut hi) = (i64::MAX, i64::MIN);
+        for (k, &[ox, oy]) in target.offsets.iter().enumerate() {
+            let ys = y as f64 + oy;
+            // Pixels whose sample (x + ox, y + oy) can lie inside.
+            let x_lo = ((min_x - ox).ceil() as i64).max(rect.x0);
+            let x_hi = ((max_x - ox).floor() as i64).min(rect.x1 - 1);
+            spans[k] = match (ys >= min_y && ys <= max_y)
+                .then(|| span(&edges, ys, x_lo, x_hi, ox))
+                .flatten()
+            {
+                Some((a, b)) => {
+                    lo = lo.min(a);
+                    hi = hi.max(b);
+                    (a, b, depth.at(a as f64 + ox, ys))
+                }
+                None => (0, -1, 0.0),
+            };
+        }
+        if lo > hi {
+            continue;
+        }
+        let depth_row = (y - rect.y0) as usize * rect_width;
+        let colour_row = (y - target.origin[1]) as usize * target.stride;
+        let yc = y as f64 + 0.5;
+        for x in lo..=hi {
+            let at = depth_row + (x - rect.x0) as usize;
+            let px = colour_row + (x - target.origin[0]) as usize;
+            // Shaded once, at the pixel's centre, where a sample is covered.
+            let mut colour = flat_colour;
+            for (k, &(a, b, z0)) in spans[..n].iter().enumerate() {
+                if x < a || x > b {
+                    continue;
+                }
+                let z = (z0 + depth.dx * (x - a) as f64) as f32;
+                let d = &mut target.depth[at * n + k];
+                // Less, as the pipeline's depth test (NaN never passes).
+                if !(z < *d && z >= 0.0) {
+                    continue;
+                }
+                *d = z;
+                let c = match (colour, &normal_planes) {
+                    (Some(c), _) => c,
+                    (None, Some((q, nq))) => {
+                        let xc = x as f64 + 0.5;
+                        let inv = 1.0 / q.at(xc, yc);
+                        let c = shade(levels, nq.map(|p| (p.at(xc, yc) * inv) as f32), shading);
+                        colour = Some(c);
+                        c
+                    }
+                    (None, None) => continue,
+                };
+                let o = (px * n + k) * 3;
+                target.colour[o..o + 3].copy_from_slice(&c);
+            }
+        }
+    }
+}
+
+/// The fragment shader: Lambert lighting of the (interpolated) normal,
+/// sRGB-encoded.
+fn shade(levels: &[f32; 255], normal: [f32; 3], s: &Shading) -> [u8; 3] {
+    let n = normalize(normal);
+    let d = n[0] * -s.light[0] + n[1] * -s.light[1] + n[2] * -s.light[2];
+    let diffuse = d.max(0.0) * s.light[3];
+    [0, 1, 2].map(|k| encode(levels, s.albedo[k] * (s.tint[3] + diffuse) * s.tint[k]))
+}
+
+/// Linear light → sRGB level, rounded to the nearest (the target format's
+/// encoding, clamped to 0–1), from the linear light at which each level
+/// begins.
+fn encode(levels: &[f32; 255], linear: f32) -> u8 {
+    if linear.is_nan() {
+        return 0;
+    }
+    levels.partition_point(|l| *l <= linear) as u8
+}
+
+/// An edge's function `e(x, y) = a·x + b·y + c`: ≥ 0 on the inside of a
+/// triangle of positive signed area in pixel coordinates. A sample exactly
+/// on an edge belongs to one of the two triangles that share it: the one
+/// the edge's gradient points into when it points right, or down when
+/// level.
+#[derive(Debug, Clone, Copy)]
+struct Edge {
+    a: f64,
+    b: f64,
+    c: f64,
+    owns_ties: bool,
+}
+
+impl Edge {
+    fn new(from: &ScreenVertex, to: &ScreenVertex) -> Edge {
+        let (dx, dy) = (to.x - from.x, to.y - from.y);
+        // e = dx·(y − from.y) − dy·(x − from.x)
+        let (a, b) = (-dy, dx);
+        Edge {
+            a,
+            b,
+            c: dy * from.x - dx * from.y,
+            owns_ties: a > 0.0 || (a == 0.0 && b > 0.0),
+        }
+    }
+
+    fn inside(&self, x: f64, y: f64) -> bool {
+        let e = self.a * x + self.b * y + self.c;
+        e > 0.0 || (e == 0.0 && self.owns_ties)
+    }
+}
+
+/// The columns `a..=b` of `lo..=hi` whose samples at `x + ox` lie inside
+/// all three edges on the row `ys`; `None` when none do.
+fn span(edges: &[Edge; 3], ys: f64, lo: i64, hi: i64, ox: f64) -> Option<(i64, i64)> {
+    let (mut from, mut to) = (f64::NEG_INFINITY, f64::INFINITY);
+    for e in edges {
+        let rest = e.b * ys + e.c;
+        if e.a > 0.0 {
+            from = from.max(-rest / e.a);
+        } else if e.a < 0.0 {
+            to = to.min(-rest / e.a);
+        } else if rest < 0.0 || (rest == 0.0 && !e.owns_ties) {
+            return None;
+        }
+    }
+    if from.is_nan() || to.is_nan() || from > to + 1.0 {
+        return None;
+    }
+    let inside = |x: i64| {
+        let xs = x as f64 + ox;
+        edges.iter().all(|e| e.inside(xs, ys))
+    };
+    // The bounds in closed form, then checked sample by sample at each end
+    // (the division rounds).
+    let mut a = ((from - ox).ceil().max(lo as f64)) as i64;
+    let mut b = ((to - ox).floor().min(hi as f64)) as i64;
+    while a > lo && inside(a - 1) {
+        a -= 1;
+    }
+    while a <= b && !inside(a) {
+        a += 1;
+    }
+    while b < hi && inside(b + 1) {
+        b += 1;
+    }
+    while b >= a && !inside(b) {
+        b -= 1;
+    }
+    (a <= b).then_some((a, b))
 }
 
 /// A clip-space corner in a `w` × `h` frame.
@@ -190,279 +649,6 @@ impl Mesh {
 /// The run `r` of `all`; none where it does not lie in it.
 fn run<'a>(all: &'a [Instance], r: &std::ops::Range<u32>) -> &'a [Instance] {
     all.get(r.start as usize..r.end as usize).unwrap_or(&[])
-}
-
-impl Raster {
-    /// Draws one instance of `mesh` into `rect` of the frame.
-    #[allow(clippy::too_many_arguments)]
-    fn draw_instance(
-        &mut self,
-        mesh: &Mesh,
-        i: &Instance,
-        u: &super::gpu::FrameUniform,
-        view_proj: &[[f32; 4]; 4],
-        rect: Rect,
-        size: [usize; 2],
-        rgb: &mut [u8],
-    ) {
-        let model = i.model;
-        // As the vertex shader: view_proj × model × position, in single
-        // precision; normals by the model's rotation and inverse scale.
-        let mvp = mul_cols(view_proj, &model);
-        let inv_scale2 = [0, 1, 2].map(|k| 1.0 / (i.scale[k] * i.scale[k]));
-        let shading = Shading {
-            albedo: [0, 1, 2].map(|k| srgb_to_linear(f64::from(i.color[k])) as f32),
-            light: u.light,
-            tint: u.tint,
-        };
-        let [w, h] = size;
-        self.corners.clear();
-        self.on_screen.clear();
-        for v in &mesh.vertices {
-            let p = v.position;
-            let c = [0, 1, 2, 3]
-                .map(|r| mvp[0][r] * p[0] + mvp[1][r] * p[1] + mvp[2][r] * p[2] + mvp[3][r]);
-            let m = [0, 1, 2].map(|k| v.normal[k] * inv_scale2[k]);
-            let n = [0, 1, 2].map(|r| model[0][r] * m[0] + model[1][r] * m[1] + model[2][r] * m[2]);
-            let corner = ClipVertex {
-                clip: c.map(f64::from),
-                normal: normalize(n),
-            };
-            let within_depth = corner.clip[2] >= 0.0 && corner.clip[2] <= corner.clip[3];
-            self.on_screen
-                .push(within_depth.then(|| screen(&corner, w, h)));
-            self.corners.push(corner);
-        }
-        for tri in &mesh.triangles {
-            let [a, b, c] = tri.map(usize::from);
-            if let (Some(s0), Some(s1), Some(s2)) =
-                (self.on_screen[a], self.on_screen[b], self.on_screen[c])
-            {
-                self.fill_triangle([s0, s1, s2], &shading, rect, w, rgb);
-                continue;
-            }
-            let t = [self.corners[a], self.corners[b], self.corners[c]];
-            // Wholly outside one plane of the view volume: nothing to draw.
-            let outside = |f: &dyn Fn(&[f64; 4]) -> bool| t.iter().all(|v| f(&v.clip));
-            if outside(&|c| c[2] < 0.0) || outside(&|c| c[2] > c[3]) {
-                continue;
-            }
-            let mut poly = [t[0]; 9];
-            let n = clip_depth(&t, &mut poly);
-            if n < 3 {
-                continue;
-            }
-            let s0 = screen(&poly[0], w, h);
-            for k in 1..n - 1 {
-                let (s1, s2) = (screen(&poly[k], w, h), screen(&poly[k + 1], w, h));
-                self.fill_triangle([s0, s1, s2], &shading, rect, w, rgb);
-            }
-        }
-    }
-
-    /// Fills one triangle's pixels (their centres inside it) within
-    /// `rect`, where each is nearer than what is there.
-    fn fill_triangle(
-        &mut self,
-        v: [ScreenVertex; 3],
-        shading: &Shading,
-        rect: Rect,
-        frame_width: usize,
-        rgb: &mut [u8],
-    ) {
-        // Front faces turn counter-clockwise as seen (WebGPU's default):
-        // their signed area in pixel coordinates (y down) is negative.
-        let area = (v[1].x - v[0].x) * (v[2].y - v[0].y) - (v[1].y - v[0].y) * (v[2].x - v[0].x);
-        if area.is_nan() || area >= 0.0 {
-            return;
-        }
-        // Reordered to a positive signed area: inside, every edge function
-        // is ≥ 0.
-        let v = [v[0], v[2], v[1]];
-        let area = -area;
-        let min = |f: fn(&ScreenVertex) -> f64| v.iter().map(f).fold(f64::INFINITY, f64::min);
-        let max = |f: fn(&ScreenVertex) -> f64| v.iter().map(f).fold(f64::NEG_INFINITY, f64::max);
-        // Pixels whose centre (x + ½, y + ½) can lie inside.
-        let x_lo = ((min(|s| s.x) - 0.5).ceil() as i64).max(rect.x0);
-        let x_hi = ((max(|s| s.x) - 0.5).floor() as i64).min(rect.x1 - 1);
-        let y_lo = ((min(|s| s.y) - 0.5).ceil() as i64).max(rect.y0);
-        let y_hi = ((max(|s| s.y) - 0.5).floor() as i64).min(rect.y1 - 1);
-        if x_lo > x_hi || y_lo > y_hi {
-            return;
-        }
-        let edges = [
-            Edge::new(&v[0], &v[1]),
-            Edge::new(&v[1], &v[2]),
-            Edge::new(&v[2], &v[0]),
-        ];
-        // Depth, and 1/w and normal/w for the normal, are planes in the frame.
-        let plane = |f: &dyn Fn(&ScreenVertex) -> f64| {
-            let (d1, d2) = (f(&v[1]) - f(&v[0]), f(&v[2]) - f(&v[0]));
-            let (ex1, ey1, ex2, ey2) = (
-                v[1].x - v[0].x,
-                v[1].y - v[0].y,
-                v[2].x - v[0].x,
-                v[2].y - v[0].y,
-            );
-            let dx = (d1 * ey2 - d2 * ey1) / area;
-            let dy = (d2 * ex1 - d1 * ex2) / area;
-            Plane {
-                at0: f(&v[0]) - dx * v[0].x - dy * v[0].y,
-                dx,
-                dy,
-            }
-        };
-        let depth = plane(&|s| s.z);
-        let flat = v[0].normal == v[1].normal && v[0].normal == v[2].normal;
-        let flat_colour = flat.then(|| shade(&self.levels, v[0].normal, shading));
-        let (q, nq) = if flat {
-            (None, None)
-        } else {
-            (
-                Some(plane(&|s| s.inv_w)),
-                Some([0, 1, 2].map(|k| plane(&|s| f64::from(s.normal[k]) * s.inv_w))),
-            )
-        };
-        let rect_width = (rect.x1 - rect.x0) as usize;
-        for y in y_lo..=y_hi {
-            let yc = y as f64 + 0.5;
-            let Some((a, b)) = span(&edges, yc, x_lo, x_hi) else {
-                continue;
-            };
-            let depth_row = (y - rect.y0) as usize * rect_width;
-            let (from, to) = ((a - rect.x0) as usize, (b - rect.x0) as usize);
-            let levels = &self.levels;
-            let depths = &mut self.depth[depth_row + from..=depth_row + to];
-            let pixels = &mut rgb[(y as usize * frame_width + a as usize) * 3
-                ..(y as usize * frame_width + b as usize + 1) * 3];
-            match flat_colour {
-                Some(colour) => {
-                    // Depth steps along the row: a plane.
-                    let mut z = depth.at(a as f64 + 0.5, yc);
-                    for (d, px) in depths.iter_mut().zip(pixels.chunks_exact_mut(3)) {
-                        let zf = z as f32;
-                        // Less, as the pipeline's depth test (NaN never passes).
-                        if zf < *d && zf >= 0.0 {
-                            *d = zf;
-                            px.copy_from_slice(&colour);
-                        }
-                        z += depth.dx;
-                    }
-                }
-                None => {
-                    let (Some(q), Some(nq)) = (&q, &nq) else {
-                        continue;
-                    };
-                    for (k, (d, px)) in depths.iter_mut().zip(pixels.chunks_exact_mut(3)).enumerate() {
-                        let xc = (a + k as i64) as f64 + 0.5;
-                        let z = depth.at(xc, yc) as f32;
-                        if !(z < *d && z >= 0.0) {
-                            continue;
-                        }
-                        *d = z;
-                        let inv = 1.0 / q.at(xc, yc);
-                        let n = nq.map(|p| (p.at(xc, yc) * inv) as f32);
-                        px.copy_from_slice(&shade(levels, n, shading));
-                    }
-                }
-            }
-        }
-    }
-
-    /// [`encode`] with this rasterizer's levels.
-    fn encode(&self, linear: f32) -> u8 {
-        encode(&self.levels, linear)
-    }
-}
-
-/// The fragment shader: Lambert lighting of the (interpolated) normal,
-/// sRGB-encoded.
-fn shade(levels: &[f32; 255], normal: [f32; 3], s: &Shading) -> [u8; 3] {
-    let n = normalize(normal);
-    let d = n[0] * -s.light[0] + n[1] * -s.light[1] + n[2] * -s.light[2];
-    let diffuse = d.max(0.0) * s.light[3];
-    [0, 1, 2].map(|k| encode(levels, s.albedo[k] * (s.tint[3] + diffuse) * s.tint[k]))
-}
-
-/// Linear light → sRGB level, rounded to the nearest (the target format's
-/// encoding, clamped to 0–1), from the linear light at which each level
-/// begins.
-fn encode(levels: &[f32; 255], linear: f32) -> u8 {
-    if linear.is_nan() {
-        return 0;
-    }
-    levels.partition_point(|l| *l <= linear) as u8
-}
-
-/// An edge's function `e(x, y) = a·x + b·y + c`: ≥ 0 on the inside of a
-/// triangle of positive signed area in pixel coordinates. A pixel centre exactly on an edge
-/// belongs to one of the two triangles that share it: the one the edge's
-/// gradient points into when it points right, or down when level.
-#[derive(Debug, Clone, Copy)]
-struct Edge {
-    a: f64,
-    b: f64,
-    c: f64,
-    owns_ties: bool,
-}
-
-impl Edge {
-    fn new(from: &ScreenVertex, to: &ScreenVertex) -> Edge {
-        let (dx, dy) = (to.x - from.x, to.y - from.y);
-        // e = dx·(y − from.y) − dy·(x − from.x)
-        let (a, b) = (-dy, dx);
-        Edge {
-            a,
-            b,
-            c: dy * from.x - dx * from.y,
-            owns_ties: a > 0.0 || (a == 0.0 && b > 0.0),
-        }
-    }
-
-    fn inside(&self, x: f64, y: f64) -> bool {
-        let e = self.a * x + self.b * y + self.c;
-        e > 0.0 || (e == 0.0 && self.owns_ties)
-    }
-}
-
-/// The columns `a..=b` of `lo..=hi` whose centres lie inside all three
-/// edges on the row through `yc`; `None` when none do.
-fn span(edges: &[Edge; 3], yc: f64, lo: i64, hi: i64) -> Option<(i64, i64)> {
-    let (mut from, mut to) = (f64::NEG_INFINITY, f64::INFINITY);
-    for e in edges {
-        let rest = e.b * yc + e.c;
-        if e.a > 0.0 {
-            from = from.max(-rest / e.a);
-        } else if e.a < 0.0 {
-            to = to.min(-rest / e.a);
-        } else if rest < 0.0 || (rest == 0.0 && !e.owns_ties) {
-            return None;
-        }
-    }
-    if from.is_nan() || to.is_nan() || from > to + 1.0 {
-        return None;
-    }
-    let inside = |x: i64| {
-        let xc = x as f64 + 0.5;
-        edges.iter().all(|e| e.inside(xc, yc))
-    };
-    // The bounds in closed form, then checked pixel by pixel at each end
-    // (the division rounds).
-    let mut a = ((from - 0.5).ceil().max(lo as f64)) as i64;
-    let mut b = ((to - 0.5).floor().min(hi as f64)) as i64;
-    while a > lo && inside(a - 1) {
-        a -= 1;
-    }
-    while a <= b && !inside(a) {
-        a += 1;
-    }
-    while b < hi && inside(b + 1) {
-        b += 1;
-    }
-    while b >= a && !inside(b) {
-        b -= 1;
-    }
-    (a <= b).then_some((a, b))
 }
 
 /// A quantity linear in the frame's pixels.
@@ -573,7 +759,7 @@ mod tests {
                 Edge::new(&v[2], &v[0]),
             ];
             for y in 0..h {
-                if let Some((a, b)) = span(&edges, y as f64 + 0.5, 0, w - 1) {
+                if let Some((a, b)) = span(&edges, y as f64 + 0.5, 0, w - 1, 0.5) {
                     for x in a..=b {
                         count[(y * w + x) as usize] += 1;
                     }

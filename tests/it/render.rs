@@ -523,14 +523,57 @@ fn a_restarted_camera_takes_the_frames_a_new_one_takes() {
 }
 
 #[test]
+fn a_frame_drawn_on_the_processor_is_the_frame_the_device_draws() {
+    let scene = default_scene();
+    let (Some(mut device), Some(mut processor)) = (camera(&scene), camera(&scene)) else {
+        return;
+    };
+    device.render_on_processor(false).unwrap();
+    processor.render_on_processor(true).unwrap();
+    // A game under way: pieces off their squares' centres, some taken to
+    // the graveyards' side of the table, the arm over the board.
+    let board: Board = "r1bqk2r/pp3ppp/2n5/8/1b6/8/PP3PPP/R1BQK2R".parse().unwrap();
+    let mut world = settled(&scene, &board);
+    if let Some(p) = world.piece_on(shakmaty::Square::C6) {
+        world.nudge_piece(p, [4.0, -3.0]);
+    }
+    world.settle(1.0);
+    let (mut values, mut off, mut far_off) = (0usize, 0usize, 0usize);
+    for parts in [true, false] {
+        device.draw_frames_in_parts(parts);
+        processor.draw_frames_in_parts(parts);
+        for _ in 0..3 {
+            let (a, b) = (
+                device.capture(&world).unwrap(),
+                processor.capture(&world).unwrap(),
+            );
+            values += a.as_raw().len();
+            for (p, q) in a.as_raw().iter().zip(b.as_raw()) {
+                off += (p != q) as usize;
+                far_off += (p.abs_diff(*q) > 2) as usize;
+            }
+        }
+    }
+    // The same frames up to rounding: a level apart where the sRGB
+    // encodings round differently (the device's resolve rounds the table
+    // inside a part a level off its clear colour outside), and edge
+    // samples here and there on the other side of their edge.
+    assert!(
+        far_off * 5_000 <= values,
+        "{far_off} of {values} values differ by more than 2 levels"
+    );
+    assert!(off * 10 <= values, "{off} of {values} values differ");
+}
+
+#[test]
 fn a_region_redrawn_on_the_processor_is_the_region_the_device_redraws() {
     use marineblue::sim::hand::HandJob;
     let scene = default_scene();
     let (Some(mut device), Some(mut processor)) = (camera(&scene), camera(&scene)) else {
         return;
     };
-    device.redraw_regions_on_processor(false);
-    processor.redraw_regions_on_processor(true);
+    device.render_on_processor(false).unwrap();
+    processor.render_on_processor(true).unwrap();
     // The hand carries a pawn two squares on and goes back: its boxes and
     // the pawn move through the kept frame, over squares and pieces.
     let mut world = settled(&scene, &Board::default());
