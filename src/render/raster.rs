@@ -265,9 +265,9 @@ impl Raster {
             let row = &self.samples[y * rect.width() * k * 3..(y + 1) * rect.width() * k * 3];
             for (x, s) in row.chunks_exact(k * 3).enumerate() {
                 let o = (out + x) * 3;
-                let first = &s[..3];
-                if s[3..].chunks_exact(3).all(|c| c == first) {
-                    rgb[o..o + 3].copy_from_slice(first);
+                // All samples alike: each equals the next.
+                if s[..s.len() - 3] == s[3..] {
+                    rgb[o..o + 3].copy_from_slice(&s[..3]);
                     continue;
                 }
                 for c in 0..3 {
@@ -292,8 +292,17 @@ impl Raster {
 
 /// `out`, 3 bytes a pixel, all `colour`.
 fn fill(out: &mut [u8], colour: &[u8; 3]) {
-    for px in out.chunks_exact_mut(3) {
-        px.copy_from_slice(colour);
+    let len = out.len() - out.len() % 3;
+    if len == 0 {
+        return;
+    }
+    out[..3].copy_from_slice(colour);
+    // Doubling what is written: copies, not a byte at a time.
+    let mut done = 3;
+    while done < len {
+        let n = done.min(len - done);
+        out.copy_within(..n, done);
+        done += n;
     }
 }
 
@@ -363,52 +372,103 @@ fn draw_instance(
             .push(within_depth.then(|| screen(&corner, w, h)));
         scratch.clip.push(corner);
     }
-    for tri in &mesh.triangles {
-        let [a, b, c] = tri.map(usize::from);
+    let mut poly = [ClipVertex {
+        clip: [0.0; 4],
+        normal: [0.0; 3],
+    }; MAX_CORNERS + 4];
+    let mut corners = [ScreenVertex {
+        x: 0.0,
+        y: 0.0,
+        z: 0.0,
+        inv_w: 0.0,
+        normal: [0.0; 3],
+    }; MAX_CORNERS + 4];
+    for face in &mesh.faces {
         let on = &scratch.on_screen;
-        if let (Some(s0), Some(s1), Some(s2)) = (on[a], on[b], on[c]) {
-            fill_triangle([s0, s1, s2], &shading, target, levels);
+        let n = face.len();
+        if face.iter().all(|&c| on[c as usize].is_some()) {
+            for (k, &c) in face.iter().enumerate() {
+                corners[k] = on[c as usize].unwrap_or(corners[k]);
+            }
+            fill_polygon(&corners[..n], &shading, target, levels);
             continue;
         }
-        let t = [scratch.clip[a], scratch.clip[b], scratch.clip[c]];
+        for (k, &c) in face.iter().enumerate() {
+            poly[k] = scratch.clip[c as usize];
+        }
         // Wholly outside one plane of the view volume: nothing to draw.
-        let outside = |f: &dyn Fn(&[f64; 4]) -> bool| t.iter().all(|v| f(&v.clip));
+        let outside = |f: &dyn Fn(&[f64; 4]) -> bool| poly[..n].iter().all(|v| f(&v.clip));
         if outside(&|c| c[2] < 0.0) || outside(&|c| c[2] > c[3]) {
             continue;
         }
-        let mut poly = [t[0]; 9];
-        let n = clip_depth(&t, &mut poly);
-        if n < 3 {
+        let m = clip_depth(&mut poly, n);
+        if m < 3 {
             continue;
         }
-        let s0 = screen(&poly[0], w, h);
-        for k in 1..n - 1 {
-            let (s1, s2) = (screen(&poly[k], w, h), screen(&poly[k + 1], w, h));
-            fill_triangle([s0, s1, s2], &shading, target, levels);
+        for k in 0..m {
+            corners[k] = screen(&poly[k], w, h);
         }
+        fill_polygon(&corners[..m], &shading, target, levels);
     }
 }
 
-/// Fills one triangle's samples (those inside it) within the target's
-/// rectangle, where each is nearer than what is there. A pixel is shaded
-/// once, at its centre, for all its samples the triangle covers.
-fn fill_triangle(
-    v: [ScreenVertex; 3],
+/// Fills one convex polygon's samples (those inside it) within the
+/// target's rectangle, where each is nearer than what is there. A pixel is
+/// shaded once, at its centre, for all its samples the polygon covers.
+fn fill_polygon(
+    corners: &[ScreenVertex],
     shading: &Shading,
     target: &mut Target<'_>,
     levels: &[f32; 255],
 ) {
-    // Front faces turn counter-clockwise as seen (WebGPU's default):
-    // their signed area in pixel coordinates (y down) is negative.
-    let area = (v[1].x - v[0].x) * (v[2].y - v[0].y) - (v[1].y - v[0].y) * (v[2].x - v[0].x);
-    if area.is_nan() || area >= 0.0 {
+    let n = corners.len();
+    if !(3..=MAX_CORNERS + 4).contains(&n) {
         return;
     }
-    // Reordered to a positive signed area: inside, every edge function is ≥ 0.
-    let v = [v[0], v[2], v[1]];
-    let area = -area;
-    let min = |f: fn(&ScreenVertex) -> f64| v.iter().map(f).fold(f64::INFINITY, f64::min);
-    let max = |f: fn(&ScreenVertex) -> f64| v.iter().map(f).fold(f64::NEG_INFINITY, f64::max);
+    // Front faces turn counter-clockwise as seen (WebGPU's default):
+    // their signed area in pixel coordinates (y down) is negative.
+    let signed = |a: &ScreenVertex, b: &ScreenVertex, c: &ScreenVertex| {
+        (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x)
+    };
+    let total: f64 = (1..n - 1)
+        .map(|k| signed(&corners[0], &corners[k], &corners[k + 1]))
+        .sum();
+    if total.is_nan() || total >= 0.0 {
+        return;
+    }
+    // Reversed to a positive signed area: inside, every edge function is ≥ 0.
+    let mut edges = [Edge {
+        a: 0.0,
+        b: 0.0,
+        c: 0.0,
+        inv_a: 0.0,
+        owns_ties: false,
+    }; MAX_CORNERS + 4];
+    let mut count = 0;
+    for k in 0..n {
+        let (from, to) = (&corners[(k + 1) % n], &corners[k]);
+        // An edge a rounding long (clipping can leave one) bounds nothing
+        // its neighbours do not.
+        if (to.x - from.x).abs() + (to.y - from.y).abs() > 1e-9 {
+            edges[count] = Edge::new(from, to);
+            count += 1;
+        }
+    }
+    if count < 3 {
+        return;
+    }
+    let edges = &edges[..count];
+    // The planes through the corner of the largest triangle with the first.
+    let (mut best, mut area) = (1, 0.0);
+    for k in 1..n - 1 {
+        let a = -signed(&corners[0], &corners[k], &corners[k + 1]);
+        if a > area {
+            (best, area) = (k, a);
+        }
+    }
+    let v = [corners[0], corners[best + 1], corners[best]];
+    let min = |f: fn(&ScreenVertex) -> f64| corners.iter().map(f).fold(f64::INFINITY, f64::min);
+    let max = |f: fn(&ScreenVertex) -> f64| corners.iter().map(f).fold(f64::NEG_INFINITY, f64::max);
     let (min_x, max_x, min_y, max_y) = (min(|s| s.x), max(|s| s.x), min(|s| s.y), max(|s| s.y));
     let rect = target.rect;
     if max_x < rect.x0 as f64
@@ -418,11 +478,6 @@ fn fill_triangle(
     {
         return;
     }
-    let edges = [
-        Edge::new(&v[0], &v[1]),
-        Edge::new(&v[1], &v[2]),
-        Edge::new(&v[2], &v[0]),
-    ];
     // Depth, and 1/w and normal/w for the normal, are planes in the frame.
     let plane = |f: &dyn Fn(&ScreenVertex) -> f64| {
         let (d1, d2) = (f(&v[1]) - f(&v[0]), f(&v[2]) - f(&v[0]));
@@ -441,7 +496,7 @@ fn fill_triangle(
         }
     };
     let depth = plane(&|s| s.z);
-    let flat = v[0].normal == v[1].normal && v[0].normal == v[2].normal;
+    let flat = corners.iter().all(|c| c.normal == corners[0].normal);
     let flat_colour = flat.then(|| shade(levels, v[0].normal, shading));
     let normal_planes = (!flat).then(|| {
         (
@@ -453,15 +508,15 @@ fn fill_triangle(
     let n = target.offsets.len();
     // Each sample's span on the row, and its depth at the span's start.
     let mut spans = [(0i64, -1i64, 0.0f64); 4];
-    for y in rect.y0.max((min_y - 1.0).floor() as i64)..rect.y1.min(max_y.ceil() as i64 + 1) {
+    for y in rect.y0.max(floor(min_y - 1.0))..rect.y1.min(ceil(max_y) + 1) {
         let (mut lo, mut hi) = (i64::MAX, i64::MIN);
         for (k, &[ox, oy]) in target.offsets.iter().enumerate() {
             let ys = y as f64 + oy;
             // Pixels whose sample (x + ox, y + oy) can lie inside.
-            let x_lo = ((min_x - ox).ceil() as i64).max(rect.x0);
-            let x_hi = ((max_x - ox).floor() as i64).min(rect.x1 - 1);
+            let x_lo = ceil(min_x - ox).max(rect.x0);
+            let x_hi = floor(max_x - ox).min(rect.x1 - 1);
             spans[k] = match (ys >= min_y && ys <= max_y)
-                .then(|| span(&edges, ys, x_lo, x_hi, ox))
+                .then(|| span(edges, ys, x_lo, x_hi, ox))
                 .flatten()
             {
                 Some((a, b)) => {
@@ -478,7 +533,36 @@ fn fill_triangle(
         let depth_row = (y - rect.y0) as usize * rect_width;
         let colour_row = (y - target.origin[1]) as usize * target.stride;
         let yc = y as f64 + 0.5;
-        for x in lo..=hi {
+        // Where a flat face covers every sample of a pixel (most of it),
+        // one run; the pixels at its ends sample by sample.
+        let (mut general_to, mut general_from) = (hi, hi + 1);
+        if let Some(colour) = flat_colour {
+            let inner_a = spans[..n].iter().map(|s| s.0).max().unwrap_or(lo);
+            let inner_b = spans[..n].iter().map(|s| s.1).min().unwrap_or(hi);
+            if inner_a <= inner_b {
+                let at = depth_row + (inner_a - rect.x0) as usize;
+                let px = colour_row + (inner_a - target.origin[0]) as usize;
+                let len = (inner_b - inner_a + 1) as usize;
+                let depths = &mut target.depth[at * n..(at + len) * n];
+                let colours = &mut target.colour[px * n * 3..(px + len) * n * 3];
+                let z0 = |k: usize| {
+                    let (a, _, z) = spans[k];
+                    z + depth.dx * (inner_a - a) as f64
+                };
+                match n {
+                    4 => flat_run::<4>(
+                        depths,
+                        colours,
+                        [z0(0), z0(1), z0(2), z0(3)],
+                        depth.dx,
+                        colour,
+                    ),
+                    _ => flat_run::<1>(depths, colours, [z0(0)], depth.dx, colour),
+                }
+                (general_to, general_from) = (inner_a - 1, inner_b + 1);
+            }
+        }
+        for x in (lo..=general_to).chain(general_from..=hi) {
             let at = depth_row + (x - rect.x0) as usize;
             let px = colour_row + (x - target.origin[0]) as usize;
             // Shaded once, at the pixel's centre, where a sample is covered.
@@ -512,6 +596,31 @@ fn fill_triangle(
     }
 }
 
+/// A run of pixels a flat face covers at each of their `N` samples:
+/// depth tested (less) and written sample by sample, the depth stepping
+/// by `dx` a pixel from `z`.
+fn flat_run<const N: usize>(
+    depths: &mut [f32],
+    colours: &mut [u8],
+    mut z: [f64; N],
+    dx: f64,
+    colour: [u8; 3],
+) {
+    for (d, c) in depths
+        .chunks_exact_mut(N)
+        .zip(colours.chunks_exact_mut(3 * N))
+    {
+        for k in 0..N {
+            let zf = z[k] as f32;
+            if zf < d[k] && zf >= 0.0 {
+                d[k] = zf;
+                c[3 * k..3 * k + 3].copy_from_slice(&colour);
+            }
+            z[k] += dx;
+        }
+    }
+}
+
 /// The fragment shader: Lambert lighting of the (interpolated) normal,
 /// sRGB-encoded.
 fn shade(levels: &[f32; 255], normal: [f32; 3], s: &Shading) -> [u8; 3] {
@@ -541,6 +650,8 @@ struct Edge {
     a: f64,
     b: f64,
     c: f64,
+    /// 1 / a (where a is not 0).
+    inv_a: f64,
     owns_ties: bool,
 }
 
@@ -553,6 +664,7 @@ impl Edge {
             a,
             b,
             c: dy * from.x - dx * from.y,
+            inv_a: if a != 0.0 { 1.0 / a } else { 0.0 },
             owns_ties: a > 0.0 || (a == 0.0 && b > 0.0),
         }
     }
@@ -564,15 +676,15 @@ impl Edge {
 }
 
 /// The columns `a..=b` of `lo..=hi` whose samples at `x + ox` lie inside
-/// all three edges on the row `ys`; `None` when none do.
-fn span(edges: &[Edge; 3], ys: f64, lo: i64, hi: i64, ox: f64) -> Option<(i64, i64)> {
+/// all the edges on the row `ys`; `None` when none do.
+fn span(edges: &[Edge], ys: f64, lo: i64, hi: i64, ox: f64) -> Option<(i64, i64)> {
     let (mut from, mut to) = (f64::NEG_INFINITY, f64::INFINITY);
     for e in edges {
         let rest = e.b * ys + e.c;
         if e.a > 0.0 {
-            from = from.max(-rest / e.a);
+            from = from.max(-rest * e.inv_a);
         } else if e.a < 0.0 {
-            to = to.min(-rest / e.a);
+            to = to.min(-rest * e.inv_a);
         } else if rest < 0.0 || (rest == 0.0 && !e.owns_ties) {
             return None;
         }
@@ -584,23 +696,54 @@ fn span(edges: &[Edge; 3], ys: f64, lo: i64, hi: i64, ox: f64) -> Option<(i64, i
         let xs = x as f64 + ox;
         edges.iter().all(|e| e.inside(xs, ys))
     };
-    // The bounds in closed form, then checked sample by sample at each end
-    // (the division rounds).
-    let mut a = ((from - ox).ceil().max(lo as f64)) as i64;
-    let mut b = ((to - ox).floor().min(hi as f64)) as i64;
-    while a > lo && inside(a - 1) {
-        a -= 1;
+    // The bounds in closed form; where one lies within a rounding of a
+    // sample, that sample and its neighbour are tested as the rule says.
+    let (from, to) = (from - ox, to - ox);
+    let mut a = ceil(from).max(lo);
+    let mut b = floor(to).min(hi);
+    if near_whole(from) {
+        while a > lo && inside(a - 1) {
+            a -= 1;
+        }
+        while a <= b && !inside(a) {
+            a += 1;
+        }
     }
-    while a <= b && !inside(a) {
-        a += 1;
-    }
-    while b < hi && inside(b + 1) {
-        b += 1;
-    }
-    while b >= a && !inside(b) {
-        b -= 1;
+    if near_whole(to) {
+        while b < hi && inside(b + 1) {
+            b += 1;
+        }
+        while b >= a && !inside(b) {
+            b -= 1;
+        }
     }
     (a <= b).then_some((a, b))
+}
+
+/// Whether `v` lies within a rounding (10⁻⁶ px) of a whole number.
+fn near_whole(v: f64) -> bool {
+    let f = (v - (v as i64) as f64).abs();
+    !(1e-6..=1.0 - 1e-6).contains(&f)
+}
+
+/// ⌈v⌉, saturating (`f64::ceil` is a library call on baseline x86-64).
+fn ceil(v: f64) -> i64 {
+    let t = v as i64;
+    if (t as f64) < v {
+        t + 1
+    } else {
+        t
+    }
+}
+
+/// ⌊v⌋, saturating.
+fn floor(v: f64) -> i64 {
+    let t = v as i64;
+    if (t as f64) > v {
+        t - 1
+    } else {
+        t
+    }
 }
 
 /// A clip-space corner in a `w` × `h` frame.
@@ -615,11 +758,17 @@ fn screen(v: &ClipVertex, w: usize, h: usize) -> ScreenVertex {
     }
 }
 
-/// A mesh as corners and the triangles between them.
+/// Most corners of a face (a cylinder's cap has 32).
+const MAX_CORNERS: usize = 64;
+
+/// A mesh as corners and the faces between them: each a convex polygon,
+/// turned as its triangles are. Triangles of one flat face (one normal at
+/// every corner) whose union is convex are one face: a cylinder's cap is
+/// one polygon, not 32 slivers, and a box's side one quadrilateral.
 #[derive(Default)]
 struct Mesh {
     vertices: Vec<Vertex>,
-    triangles: Vec<[u16; 3]>,
+    faces: Vec<Vec<u16>>,
 }
 
 impl Mesh {
@@ -635,15 +784,122 @@ impl Mesh {
                 (vertices.len() - 1) as u16
             }
         };
-        let triangles = soup
+        let triangles: Vec<[u16; 3]> = soup
             .chunks_exact(3)
             .map(|t| [index(&t[0]), index(&t[1]), index(&t[2])])
             .collect();
-        Mesh {
-            vertices,
-            triangles,
+        let normal = |i: u16| vertices[i as usize].normal.map(f32::to_bits);
+        let mut faces: Vec<Vec<u16>> = Vec::new();
+        let mut groups: Vec<([u32; 3], Vec<[u16; 3]>)> = Vec::new();
+        for t in &triangles {
+            let n = normal(t[0]);
+            if normal(t[1]) != n || normal(t[2]) != n {
+                faces.push(t.to_vec());
+                continue;
+            }
+            match groups.iter_mut().find(|(m, _)| *m == n) {
+                Some((_, g)) => g.push(*t),
+                None => groups.push((n, vec![*t])),
+            }
+        }
+        for (_, group) in groups {
+            match convex_union(&vertices, &group) {
+                Some(face) if face.len() <= MAX_CORNERS => faces.push(face),
+                _ => faces.extend(group.iter().map(|t| t.to_vec())),
+            }
+        }
+        Mesh { vertices, faces }
+    }
+}
+
+/// The corners of the convex polygon that flat triangles (one plane) make
+/// together, turned as they are; `None` when their union is not convex.
+fn convex_union(vertices: &[Vertex], triangles: &[[u16; 3]]) -> Option<Vec<u16>> {
+    let n = vertices[triangles[0][0] as usize].normal.map(f64::from);
+    // Axes of the face's plane, u × v = n.
+    let helper = if n[0].abs() < 0.9 {
+        [1.0, 0.0, 0.0]
+    } else {
+        [0.0, 1.0, 0.0]
+    };
+    let cross = |a: [f64; 3], b: [f64; 3]| {
+        [
+            a[1] * b[2] - a[2] * b[1],
+            a[2] * b[0] - a[0] * b[2],
+            a[0] * b[1] - a[1] * b[0],
+        ]
+    };
+    let v = cross(n, helper);
+    let u = cross(v, n);
+    let at = |i: u16| {
+        let p = vertices[i as usize].position.map(f64::from);
+        let dot = |a: [f64; 3]| a[0] * p[0] + a[1] * p[1] + a[2] * p[2];
+        (dot(u), dot(v))
+    };
+    let twice_area = |a: (f64, f64), b: (f64, f64), c: (f64, f64)| {
+        (b.0 - a.0) * (c.1 - a.1) - (b.1 - a.1) * (c.0 - a.0)
+    };
+    let mut corners: Vec<u16> = triangles.iter().flatten().copied().collect();
+    corners.sort_unstable();
+    corners.dedup();
+    // Corners a rounding apart are one (a ring's last and first).
+    let mut kept: Vec<u16> = Vec::with_capacity(corners.len());
+    for c in corners {
+        let p = at(c);
+        if !kept.iter().any(|&k| {
+            let q = at(k);
+            (p.0 - q.0).abs() + (p.1 - q.1).abs() < 1e-6
+        }) {
+            kept.push(c);
         }
     }
+    let mut corners = kept;
+    // Andrew's monotone chain: counter-clockwise in (u, v).
+    corners.sort_by(|&a, &b| {
+        let (pa, pb) = (at(a), at(b));
+        pa.0.total_cmp(&pb.0).then(pa.1.total_cmp(&pb.1))
+    });
+    let mut hull: Vec<u16> = Vec::with_capacity(corners.len() + 1);
+    for pass in 0..2 {
+        let start = hull.len();
+        let order: Vec<u16> = if pass == 0 {
+            corners.clone()
+        } else {
+            corners.iter().rev().copied().collect()
+        };
+        for c in order {
+            while hull.len() >= start + 2
+                && twice_area(at(hull[hull.len() - 2]), at(hull[hull.len() - 1]), at(c)) <= 1e-12
+            {
+                hull.pop();
+            }
+            hull.push(c);
+        }
+        hull.pop();
+    }
+    if hull.len() < 3 {
+        return None;
+    }
+    let hull_area: f64 = (1..hull.len() - 1)
+        .map(|k| twice_area(at(hull[0]), at(hull[k]), at(hull[k + 1])))
+        .sum();
+    let mut turned = 0.0;
+    let mut tri_area = 0.0;
+    for t in triangles {
+        let a = twice_area(at(t[0]), at(t[1]), at(t[2]));
+        turned += a;
+        tri_area += a.abs();
+    }
+    // (The unit meshes' corners are single precision: a ring's last corner
+    // lies a rounding off its first.)
+    if (hull_area - tri_area).abs() > 1e-6 * tri_area.max(1e-12) {
+        return None;
+    }
+    // The triangles turn clockwise in (u, v): so does the face.
+    if turned < 0.0 {
+        hull.reverse();
+    }
+    Some(hull)
 }
 
 /// The run `r` of `all`; none where it does not lie in it.
@@ -665,30 +921,28 @@ impl Plane {
     }
 }
 
-/// Clips a triangle to the view volume's near (z ≥ 0) and far (z ≤ w)
-/// planes; writes the polygon's corners into `out` and returns how many.
-fn clip_depth(t: &[ClipVertex; 3], out: &mut [ClipVertex; 9]) -> usize {
-    let mut a = [t[0]; 9];
-    a[..3].copy_from_slice(t);
-    let mut n = 3;
+/// Clips the convex polygon `poly[..n]` to the view volume's near (z ≥ 0)
+/// and far (z ≤ w) planes, in place; returns how many corners are left
+/// (each plane adds at most one).
+fn clip_depth(poly: &mut [ClipVertex; MAX_CORNERS + 4], mut n: usize) -> usize {
     let planes: [fn(&[f64; 4]) -> f64; 2] = [|c| c[2], |c| c[3] - c[2]];
     for dist in planes {
-        if a[..n].iter().all(|v| dist(&v.clip) >= 0.0) {
+        if poly[..n].iter().all(|v| dist(&v.clip) >= 0.0) {
             continue;
         }
-        let mut b = [t[0]; 9];
+        let a = *poly;
         let mut m = 0;
         for k in 0..n {
             let (p, q) = (a[k], a[(k + 1) % n]);
             let (dp, dq) = (dist(&p.clip), dist(&q.clip));
-            if dp >= 0.0 && m < b.len() {
-                b[m] = p;
+            if dp >= 0.0 && m < poly.len() {
+                poly[m] = p;
                 m += 1;
             }
-            if (dp >= 0.0) != (dq >= 0.0) && m < b.len() {
+            if (dp >= 0.0) != (dq >= 0.0) && m < poly.len() {
                 let s = dp / (dp - dq);
                 let mix = |x: f64, y: f64| x + (y - x) * s;
-                b[m] = ClipVertex {
+                poly[m] = ClipVertex {
                     clip: [0, 1, 2, 3].map(|i| mix(p.clip[i], q.clip[i])),
                     normal: [0, 1, 2]
                         .map(|i| mix(f64::from(p.normal[i]), f64::from(q.normal[i])) as f32),
@@ -696,13 +950,11 @@ fn clip_depth(t: &[ClipVertex; 3], out: &mut [ClipVertex; 9]) -> usize {
                 m += 1;
             }
         }
-        a = b;
         n = m;
         if n < 3 {
             return 0;
         }
     }
-    out[..n].copy_from_slice(&a[..n]);
     n
 }
 
@@ -867,13 +1119,26 @@ mod tests {
             clip: [x, 0.0, z, w],
             normal: [0.0, 0.0, 1.0],
         };
-        let t = [v(0.0, -1.0, 0.5), v(1.0, 1.0, 2.0), v(-1.0, 1.0, 2.0)];
-        let mut out = [t[0]; 9];
-        let n = clip_depth(&t, &mut out);
+        let mut out = [v(0.0, 0.0, 0.0); MAX_CORNERS + 4];
+        out[..3].copy_from_slice(&[v(0.0, -1.0, 0.5), v(1.0, 1.0, 2.0), v(-1.0, 1.0, 2.0)]);
+        let n = clip_depth(&mut out, 3);
         assert_eq!(n, 4, "one corner cut off leaves a quadrilateral");
         assert!(out[..n]
             .iter()
             .all(|c| c.clip[2] >= -1e-12 && c.clip[2] <= c.clip[3]));
+    }
+
+    #[test]
+    fn a_flat_face_of_many_triangles_is_one_polygon() {
+        let cube = Mesh::of(&mesh::cube());
+        assert_eq!(cube.faces.len(), 6);
+        assert!(cube.faces.iter().all(|f| f.len() == 4));
+        let cylinder = Mesh::of(&mesh::cylinder());
+        let cap = mesh::CYLINDER_SEGMENTS;
+        // The cap, and each side quadrilateral's two triangles (their
+        // normals differ from corner to corner).
+        assert_eq!(cylinder.faces.len(), 1 + 2 * cap);
+        assert!(cylinder.faces.iter().any(|f| f.len() == cap), "the cap");
     }
 
     #[test]
