@@ -3,8 +3,11 @@
 //!
 //! It picks whatever adapter wgpu finds — a real GPU, or Mesa's software
 //! rasterizers (Vulkan lavapipe, GL llvmpipe) — honouring `WGPU_BACKEND`.
-//! GPU objects are created once; a frame writes two instance buffers and a
-//! uniform, draws, resolves the 4× MSAA target and reads it back. Seeded
+//! On a GPU the device draws: GPU objects are created once; a frame writes
+//! two instance buffers and a uniform, draws, resolves the 4× MSAA target
+//! and reads it back. Where the adapter is a software rasterizer itself,
+//! the camera's own rasterizer draws the same frames on the processor
+//! (`raster`; [`Camera::render_on_processor`], `MARINEBLUE_RENDERER`). Seeded
 //! realism (light, exposure, white balance, pose jitter, lens distortion,
 //! blur, sensor noise) comes from the scene's `randomization` table; each
 //! frame's randomness derives from (seed, frame index) only, so runs repeat.

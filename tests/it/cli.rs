@@ -155,6 +155,53 @@ fn render_calibrate_and_read_a_move_through_the_cli() {
 }
 
 #[test]
+fn the_renderer_is_chosen_by_name_and_a_wrong_name_is_refused() {
+    if !graphics_adapter() {
+        return;
+    }
+    let d = out_dir("renderer");
+    let render = |choice: &str, name: &str| {
+        let out = d.join(name);
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_marineblue"))
+            .args(["render", "--out", out.to_str().unwrap()])
+            .env("MARINEBLUE_RENDERER", choice)
+            .current_dir(repo_path(""))
+            .stdin(std::process::Stdio::null())
+            .output()
+            .expect("binary runs");
+        (o, out)
+    };
+    let (device, a) = render("device", "device.png");
+    let (processor, b) = render("processor", "processor.png");
+    for o in [&device, &processor] {
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let (a, b) = (
+        image::open(a).unwrap().to_rgb8(),
+        image::open(b).unwrap().to_rgb8(),
+    );
+    let far_off = a
+        .as_raw()
+        .iter()
+        .zip(b.as_raw())
+        .filter(|(p, q)| p.abs_diff(**q) > 2)
+        .count();
+    assert!(
+        far_off * 5_000 <= a.as_raw().len(),
+        "{far_off} values differ by more than 2 levels"
+    );
+    let (bad, _) = render("gpu", "bad.png");
+    assert!(!bad.status.success());
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        err.contains("MARINEBLUE_RENDERER=\"gpu\"")
+            && err.contains("`device`")
+            && !err.contains("panicked"),
+        "{err}"
+    );
+}
+
+#[test]
 fn vision_bad_input_is_named_not_panicked() {
     if !graphics_adapter() {
         return;

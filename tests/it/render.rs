@@ -40,9 +40,23 @@ fn golden_start_position_small() {
     let Some(mut cam) = camera(&scene) else {
         return;
     };
-    let frame = cam.capture(&settled(&scene, &Board::default())).unwrap();
+    // Drawn by the device (the golden's maker) and by the processor.
+    for on_processor in [false, true] {
+        cam.render_on_processor(on_processor).unwrap();
+        cam.restart();
+        golden_start_frame(
+            cam.capture(&settled(&scene, &Board::default())).unwrap(),
+            on_processor,
+        );
+    }
+}
+
+fn golden_start_frame(frame: RgbImage, on_processor: bool) {
     let golden_path = repo_path("tests/data/golden/start-160x120.png");
     if std::env::var_os("MARINEBLUE_BLESS").is_some() {
+        if on_processor {
+            return;
+        }
         std::fs::create_dir_all(golden_path.parent().unwrap()).unwrap();
         frame.save(&golden_path).unwrap();
         return;
@@ -77,7 +91,7 @@ fn golden_start_position_small() {
         diff_img
             .save(golden_path.with_file_name("start-160x120-diff.png"))
             .unwrap();
-        panic!("frame differs from the golden: mean {mean:.2}, p99 {p99} (actual and diff written beside it)");
+        panic!("frame (drawn on the {}) differs from the golden: mean {mean:.2}, p99 {p99} (actual and diff written beside it)", if on_processor { "processor" } else { "device" });
     }
 }
 
