@@ -81,7 +81,8 @@ impl Game {
                     .copied()
             })
             .flatten();
-        let retries = self.verify(ply, &after, &expected, victim);
+        let placed = super::verify::placed_square(&reply, self.pos.turn());
+        let retries = self.verify(ply, &after, &expected, victim, placed);
         // Twin only, for the report: how far from its square's centre the piece stands.
         let placement = self.lp.table.extras().and_then(|x| {
             placed_square(&reply, self.pos.turn())

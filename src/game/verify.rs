@@ -10,6 +10,11 @@ use crate::vision::board::Occupancy;
 /// Re-grasp attempts after a failed verification.
 pub const MAX_RETRIES: u32 = 2;
 
+/// A piece the camera sees farther than this from its square's centre,
+/// where the robot set it down, is re-grasped and set down again, mm (the
+/// camera locates a piece to a few tenths of a millimetre).
+pub const PLACE_TOLERANCE_MM: f64 = 3.0;
+
 /// The transfer that puts right what the camera sees, re-planned from it:
 /// - a piece where none should be and one missing of its colour: from the
 ///   one square to the other;
@@ -81,18 +86,61 @@ impl Game {
     /// misplaced piece up to [`MAX_RETRIES`] times. Returns the retries made.
     ///
     /// `victim`: what the robot's move captured and the graveyard slot it
-    /// went to (a correction may have to take it there).
+    /// went to (a correction may have to take it there). `placed`: the
+    /// square the robot set its piece down on; standing farther than
+    /// [`PLACE_TOLERANCE_MM`] off its centre in the camera's frame, the
+    /// piece is re-grasped and set down again (a retry too).
     pub(super) fn verify(
         &mut self,
         ply: usize,
         after: &Chess,
         expected: &Occupancy,
         victim: Option<(shakmaty::Piece, usize)>,
+        placed: Option<shakmaty::Square>,
     ) -> u32 {
         let mut retries = 0;
         loop {
             match self.lp.stable_reading() {
                 Ok(o) if o == *expected => {
+                    // Where the frame that confirmed it shows the piece.
+                    let off = placed.and_then(|sq| {
+                        let seen = self.lp.locate_pieces(after.board());
+                        let (_, [x, y]) = seen.into_iter().find(|(s, _)| *s == sq)?;
+                        let off = x.hypot(y);
+                        (off > PLACE_TOLERANCE_MM).then_some((sq, off))
+                    });
+                    if let (Some((sq, off)), true) = (off, retries < MAX_RETRIES) {
+                        retries += 1;
+                        let why = format!(
+                            "the camera sees the piece on {sq} {off:.1} mm off its square's \
+                             centre (more than {PLACE_TOLERANCE_MM} mm); setting it down again"
+                        );
+                        match self.faults.last_mut() {
+                            // One fault a move, as for the other corrections.
+                            Some(f) if retries > 1 => f.message = why,
+                            _ => self.fault(ply, "verify", why, false),
+                        }
+                        let role = self
+                            .arm
+                            .graves
+                            .physical(after.board(), sq)
+                            .or_else(|| after.board().piece_at(sq))
+                            .map(|p| p.role);
+                        let Some(role) = role else {
+                            return retries;
+                        };
+                        use crate::robot::planner::{Place, Transfer};
+                        let t = Transfer {
+                            from: Place::Square(sq),
+                            to: Place::Square(sq),
+                            role,
+                        };
+                        if !self.correct(t, after.board().clone()) {
+                            self.board_to_restore = Some(o);
+                            return retries;
+                        }
+                        continue;
+                    }
                     if retries > 0 {
                         if let Some(f) = self.faults.last_mut() {
                             f.recovered = true;
@@ -141,28 +189,10 @@ impl Game {
                         }
                         _ => {}
                     }
-                    // Where the stray piece stands, as the camera sees it.
-                    let seen = self.lp.locate_pieces(&now);
-                    self.arm.aim_at_seen(&now, seen);
-                    let script = self
-                        .arm
-                        .script_for_transfers(&[t])
-                        .map_err(|e| e.to_string());
-                    // Corrections move the arm too: through the guard.
-                    let cal = self.arm.commands.calibration.clone();
-                    let square_mm = self.cfg.scene.board.square_mm;
-                    let ran = script.and_then(|sc| {
-                        let mut d = safety::GuardedDriver::new(&mut self.lp, &cal, square_mm);
-                        self.arm
-                            .interpreter
-                            .run(&sc, &mut d)
-                            .map_err(|e| e.to_string())
-                    });
-                    if ran.is_err() {
+                    if !self.correct(t, now) {
                         self.board_to_restore = Some(o);
                         return retries;
                     }
-                    self.lp.table.settle();
                 }
                 Ok(o) => {
                     self.vision_mismatches += 1;
@@ -182,6 +212,36 @@ impl Game {
                 }
             }
         }
+    }
+}
+
+impl Game {
+    /// Plays a correcting transfer on the board as it stands now (`now`:
+    /// the stray piece where the camera sees one), aimed where the camera
+    /// sees the piece, through the safety guard; waits for the board to
+    /// settle. `false`: it could not be planned or run.
+    fn correct(&mut self, t: crate::robot::planner::Transfer, now: shakmaty::Board) -> bool {
+        let seen = self.lp.locate_pieces(&now);
+        self.arm.aim_at_seen(&now, seen);
+        let script = self
+            .arm
+            .script_for_transfers(&[t])
+            .map_err(|e| e.to_string());
+        // Corrections move the arm too: through the guard.
+        let cal = self.arm.commands.calibration.clone();
+        let square_mm = self.cfg.scene.board.square_mm;
+        let ran = script.and_then(|sc| {
+            let mut d = safety::GuardedDriver::new(&mut self.lp, &cal, square_mm);
+            self.arm
+                .interpreter
+                .run(&sc, &mut d)
+                .map_err(|e| e.to_string())
+        });
+        if ran.is_err() {
+            return false;
+        }
+        self.lp.table.settle();
+        true
     }
 }
 

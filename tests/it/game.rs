@@ -261,6 +261,44 @@ fn a_bumped_piece_is_seen_and_put_right() {
     );
 }
 
+/// A placed piece pushed 6 mm within its square: the camera still reads
+/// the move, but sees the piece off its square's centre by more than the
+/// robot's tolerance; it is re-grasped where the camera sees it and set
+/// down on the centre.
+#[test]
+fn a_piece_set_down_off_its_centre_is_set_down_again() {
+    let out = std::env::temp_dir().join(format!("marineblue-it-{}-recentre", std::process::id()));
+    let Some(r) = play_json(&[
+        "play",
+        "--max-plies",
+        "6",
+        "--bump",
+        "4:6,0",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]) else {
+        return;
+    };
+    assert_eq!(r["termination"], "max-plies", "{}", r["faults"]);
+    assert_eq!(r["faults"].as_array().unwrap().len(), 1, "{}", r["faults"]);
+    assert_eq!(r["faults"][0]["kind"], "verify");
+    assert!(
+        r["faults"][0]["message"]
+            .as_str()
+            .unwrap()
+            .contains("off its square's centre"),
+        "{}",
+        r["faults"][0]["message"]
+    );
+    assert_eq!(r["faults"][0]["recovered"], true);
+    assert_eq!(r["moves"][3]["retries"], 1);
+    let placed = r["moves"][3]["placement_error_mm"].as_f64().unwrap();
+    assert!(placed <= 3.0, "set down again {placed:.2} mm off");
+    assert_eq!(r["unrecovered_faults"], 0);
+    let _ = std::fs::remove_dir_all(out);
+}
+
 /// A placed piece pushed 14 mm off its square: the camera sees the square
 /// empty and no piece elsewhere; the robot re-grasps it where the camera
 /// locates it. (Before: no correction for a piece missing alone, and the
