@@ -20,18 +20,24 @@ use super::mesh::{self, Vertex};
 
 /// Draws frames, and regions of frames, on the processor.
 pub struct Raster {
-    meshes: Meshes,
-    /// The corners of the instance being drawn, and where those within
-    /// the depth range fall in the frame.
-    scratch: Corners,
+    painter: Painter,
     /// Depth of the rectangle being drawn, row by row (a plane a sample).
     depth: Vec<f32>,
     /// Colour of each sample of a multisampled rectangle (a plane a sample).
     samples: Vec<u8>,
-    /// The linear light at which each sRGB level begins (levels 1–255).
-    levels: [f32; 255],
     /// Each sRGB level's linear light.
     linear: [f32; 256],
+}
+
+/// What draws a batch into a target: the meshes, scratch for an
+/// instance's corners, and the sRGB encoding.
+struct Painter {
+    meshes: Meshes,
+    /// The corners of the instance being drawn, and where those within
+    /// the depth range fall in the frame.
+    scratch: Corners,
+    /// The linear light at which each sRGB level begins (levels 1–255).
+    levels: [f32; 255],
 }
 
 /// The unit meshes, indexed.
@@ -141,14 +147,16 @@ impl Raster {
             *l = srgb_to_linear((k as f64 + 0.5) / 255.0) as f32;
         }
         Raster {
-            meshes: Meshes {
-                cube: Mesh::of(&mesh::cube()),
-                cylinder: Mesh::of(&mesh::cylinder()),
+            painter: Painter {
+                meshes: Meshes {
+                    cube: Mesh::of(&mesh::cube()),
+                    cylinder: Mesh::of(&mesh::cylinder()),
+                },
+                scratch: Corners::default(),
+                levels,
             },
-            scratch: Corners::default(),
             depth: Vec::new(),
             samples: Vec::new(),
-            levels,
             linear: std::array::from_fn(|k| srgb_to_linear(k as f64 / 255.0) as f32),
         }
     }
@@ -189,15 +197,7 @@ impl Raster {
                 stride: w,
                 origin: [0, 0],
             };
-            draw_batch(
-                &self.meshes,
-                list,
-                b,
-                [w, h],
-                &mut target,
-                &self.levels,
-                &mut self.scratch,
-            );
+            self.painter.draw_batch(list, b, [w, h], &mut target);
         }
     }
 
@@ -243,15 +243,7 @@ impl Raster {
                 stride: rect.width(),
                 origin: [rect.x0, rect.y0],
             };
-            draw_batch(
-                &self.meshes,
-                list,
-                b,
-                [w, h],
-                &mut target,
-                &self.levels,
-                &mut self.scratch,
-            );
+            self.painter.draw_batch(list, b, [w, h], &mut target);
             self.resolve(rect, w, rgb);
         }
     }
@@ -272,7 +264,7 @@ impl Raster {
                 }
                 for c in 0..3 {
                     let sum: f32 = s.chunks_exact(3).map(|p| self.linear[p[c] as usize]).sum();
-                    rgb[o + c] = encode(&self.levels, sum / k as f32);
+                    rgb[o + c] = encode(&self.painter.levels, sum / k as f32);
                 }
             }
         }
@@ -280,13 +272,13 @@ impl Raster {
 
     /// The clear colour, encoded.
     fn background(&self, u: &FrameUniform) -> [u8; 3] {
-        [0, 1, 2].map(|k| encode(&self.levels, u.background[k]))
+        [0, 1, 2].map(|k| encode(&self.painter.levels, u.background[k]))
     }
 
     /// [`encode`] with this rasterizer's levels.
     #[cfg(test)]
     fn encode(&self, linear: f32) -> u8 {
-        encode(&self.levels, linear)
+        encode(&self.painter.levels, linear)
     }
 }
 
@@ -306,30 +298,31 @@ fn fill(out: &mut [u8], colour: &[u8; 3]) {
     }
 }
 
-/// Draws a batch's runs of the instance lists (cylinders first, as the
-/// device draws them) into `target`.
-fn draw_batch(
-    meshes: &Meshes,
-    list: &DrawList<'_>,
-    b: &Batch,
-    size: [usize; 2],
-    target: &mut Target<'_>,
-    levels: &[f32; 255],
-    scratch: &mut Corners,
-) {
-    for i in run(list.cylinders, &b.cylinders) {
-        draw_instance(
-            &meshes.cylinder,
-            i,
-            list.uniform,
-            size,
-            target,
-            levels,
-            scratch,
-        );
-    }
-    for i in run(list.cubes, &b.cubes) {
-        draw_instance(&meshes.cube, i, list.uniform, size, target, levels, scratch);
+impl Painter {
+    /// Draws a batch's runs of the instance lists (cylinders first, as
+    /// the device draws them) into `target` of a `size` frame.
+    fn draw_batch(
+        &mut self,
+        list: &DrawList<'_>,
+        b: &Batch,
+        size: [usize; 2],
+        target: &mut Target<'_>,
+    ) {
+        let (meshes, levels, scratch) = (&self.meshes, &self.levels, &mut self.scratch);
+        for i in run(list.cylinders, &b.cylinders) {
+            draw_instance(
+                &meshes.cylinder,
+                i,
+                list.uniform,
+                size,
+                target,
+                levels,
+                scratch,
+            );
+        }
+        for i in run(list.cubes, &b.cubes) {
+            draw_instance(&meshes.cube, i, list.uniform, size, target, levels, scratch);
+        }
     }
 }
 
