@@ -102,14 +102,18 @@ impl Game {
         loop {
             match self.lp.stable_reading() {
                 Ok(o) if o == *expected => {
-                    // Where the frame that confirmed it shows the piece.
-                    let off = placed.and_then(|sq| {
-                        let seen = self.lp.locate_pieces(after.board());
-                        let (_, [x, y]) = seen.into_iter().find(|(s, _)| *s == sq)?;
-                        let off = x.hypot(y);
-                        (off > PLACE_TOLERANCE_MM).then_some((sq, off))
-                    });
-                    if let (Some((sq, off)), true) = (off, retries < MAX_RETRIES) {
+                    // Where the frame that confirmed it shows the pieces.
+                    let seen = match placed {
+                        Some(_) if retries < MAX_RETRIES => self.lp.locate_pieces(after.board()),
+                        _ => Vec::new(),
+                    };
+                    let off = placed
+                        .and_then(|sq| {
+                            let (_, [x, y]) = seen.iter().find(|(s, _)| *s == sq)?;
+                            Some((sq, x.hypot(*y)))
+                        })
+                        .filter(|(_, off)| *off > PLACE_TOLERANCE_MM);
+                    if let Some((sq, off)) = off {
                         retries += 1;
                         let why = format!(
                             "the camera sees the piece on {sq} {off:.1} mm off its square's \
@@ -120,13 +124,10 @@ impl Game {
                             Some(f) if retries > 1 => f.message = why,
                             _ => self.fault(ply, "verify", why, false),
                         }
-                        let role = self
-                            .arm
-                            .graves
-                            .physical(after.board(), sq)
-                            .or_else(|| after.board().piece_at(sq))
-                            .map(|p| p.role);
-                        let Some(role) = role else {
+                        // A stand-in is grasped as what it physically is.
+                        let Some(role) =
+                            self.arm.graves.physical(after.board(), sq).map(|p| p.role)
+                        else {
                             return retries;
                         };
                         use crate::robot::planner::{Place, Transfer};
@@ -135,7 +136,7 @@ impl Game {
                             to: Place::Square(sq),
                             role,
                         };
-                        if !self.correct(t, after.board().clone()) {
+                        if !self.correct(t, after.board(), seen) {
                             self.board_to_restore = Some(o);
                             return retries;
                         }
@@ -189,7 +190,9 @@ impl Game {
                         }
                         _ => {}
                     }
-                    if !self.correct(t, now) {
+                    // Where the stray piece stands, as the camera sees it.
+                    let seen = self.lp.locate_pieces(&now);
+                    if !self.correct(t, &now, seen) {
                         self.board_to_restore = Some(o);
                         return retries;
                     }
@@ -218,11 +221,16 @@ impl Game {
 impl Game {
     /// Plays a correcting transfer on the board as it stands now (`now`:
     /// the stray piece where the camera sees one), aimed where the camera
-    /// sees the piece, through the safety guard; waits for the board to
-    /// settle. `false`: it could not be planned or run.
-    fn correct(&mut self, t: crate::robot::planner::Transfer, now: shakmaty::Board) -> bool {
-        let seen = self.lp.locate_pieces(&now);
-        self.arm.aim_at_seen(&now, seen);
+    /// sees the pieces (`seen`, from the last frame), through the safety
+    /// guard; waits for the board to settle. `false`: it could not be
+    /// planned or run.
+    fn correct(
+        &mut self,
+        t: crate::robot::planner::Transfer,
+        now: &shakmaty::Board,
+        seen: Vec<(shakmaty::Square, [f64; 2])>,
+    ) -> bool {
+        self.arm.aim_at_seen(now, seen);
         let script = self
             .arm
             .script_for_transfers(&[t])

@@ -180,12 +180,7 @@ fn the_renderer_is_chosen_by_name_and_a_wrong_name_is_refused() {
         image::open(a).unwrap().to_rgb8(),
         image::open(b).unwrap().to_rgb8(),
     );
-    let far_off = a
-        .as_raw()
-        .iter()
-        .zip(b.as_raw())
-        .filter(|(p, q)| p.abs_diff(**q) > 2)
-        .count();
+    let far_off = values_apart(&a, &b, 2);
     assert!(
         far_off * 5_000 <= a.as_raw().len(),
         "{far_off} values differ by more than 2 levels"

@@ -562,10 +562,8 @@ fn a_frame_drawn_on_the_processor_is_the_frame_the_device_draws() {
                 processor.capture(&world).unwrap(),
             );
             values += a.as_raw().len();
-            for (p, q) in a.as_raw().iter().zip(b.as_raw()) {
-                off += (p != q) as usize;
-                far_off += (p.abs_diff(*q) > 2) as usize;
-            }
+            off += values_apart(&a, &b, 0);
+            far_off += values_apart(&a, &b, 2);
         }
     }
     // The same frames up to rounding: a level apart where the sRGB
@@ -606,16 +604,9 @@ fn a_region_redrawn_on_the_processor_is_the_region_the_device_redraws() {
         device.watch_into(&world, &mut a).unwrap();
         processor.watch_into(&world, &mut b).unwrap();
         values += a.as_raw().len();
-        for (p, q) in a.as_raw().iter().zip(b.as_raw()) {
-            off += (p != q) as usize;
-            far_off += (p.abs_diff(*q) > 2) as usize;
-        }
-        moved += a
-            .as_raw()
-            .iter()
-            .zip(before.as_raw())
-            .filter(|(p, q)| p.abs_diff(**q) > 40)
-            .count();
+        off += values_apart(&a, &b, 0);
+        far_off += values_apart(&a, &b, 2);
+        moved += values_apart(&a, &before, 40);
         before.clone_from(&a);
     }
     assert!(

@@ -121,3 +121,13 @@ pub fn recorded_frames(
     }
     frames
 }
+
+/// How many values of two images of the same size lie more than `levels`
+/// apart.
+pub fn values_apart(a: &image::RgbImage, b: &image::RgbImage, levels: u8) -> usize {
+    a.as_raw()
+        .iter()
+        .zip(b.as_raw())
+        .filter(|(p, q)| p.abs_diff(**q) > levels)
+        .count()
+}
